@@ -1,0 +1,32 @@
+# dama_module(<name> DEPS <targets...>)
+# Builds every .cpp under src/dama/<name>/ (recursively) into the static library dama_<name>.
+# A module folder without sources yet becomes an INTERFACE target, so later modules can depend on it.
+set(DAMA_MODULES "" CACHE INTERNAL "")
+
+function(dama_module name)
+  cmake_parse_arguments(ARG "" "" "DEPS" ${ARGN})
+  set(target dama_${name})
+  if(name STREQUAL "core")
+    set(target dama_core_base)
+  endif()
+  file(GLOB_RECURSE sources CONFIGURE_DEPENDS ${PROJECT_SOURCE_DIR}/src/dama/${name}/*.cpp)
+  if(sources)
+    add_library(${target} STATIC ${sources})
+    target_include_directories(${target} PUBLIC ${PROJECT_SOURCE_DIR}/src)
+    target_link_libraries(${target} PUBLIC ${ARG_DEPS})
+    if(NOT name STREQUAL "core")
+      target_precompile_headers(${target} REUSE_FROM dama_pch)
+    endif()
+  else()
+    add_library(${target} INTERFACE)
+    target_include_directories(${target} INTERFACE ${PROJECT_SOURCE_DIR}/src)
+    target_link_libraries(${target} INTERFACE ${ARG_DEPS})
+  endif()
+  set(DAMA_MODULES ${DAMA_MODULES} ${target} CACHE INTERNAL "")
+endfunction()
+
+# dama_core: everything under src/dama/ in one static library target.
+function(dama_bundle_core)
+  add_library(dama_core INTERFACE)
+  target_link_libraries(dama_core INTERFACE ${DAMA_MODULES})
+endfunction()

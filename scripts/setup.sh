@@ -1,0 +1,36 @@
+#!/usr/bin/env bash
+# Installs dama's system dependencies (Debian packages) when missing, then configures and builds
+# into build/. Idempotent: on a set-up machine it only runs an incremental build.
+#   scripts/setup.sh            install + configure + build (Release)
+#   DAMA_BUILD_DIR=dir scripts/setup.sh   build elsewhere
+#   DAMA_SETUP_NO_BUILD=1 scripts/setup.sh   install only
+set -euo pipefail
+cd "$(dirname "$0")/.."
+
+packages=(
+  build-essential cmake pkg-config ccache
+  libtorch-dev nlohmann-json3-dev libcli11-dev libstb-dev libzip-dev zlib1g-dev
+  libnanoflann-dev libassimp-dev libgtest-dev libgmock-dev libbenchmark-dev
+  python3-numpy
+)
+
+missing=()
+for p in "${packages[@]}"; do
+  dpkg-query -W -f='${Status}' "$p" 2>/dev/null | grep -q "install ok installed" || missing+=("$p")
+done
+if ((${#missing[@]})); then
+  echo "setup: installing ${missing[*]}"
+  sudo_cmd=()
+  [ "$(id -u)" -eq 0 ] || sudo_cmd=(sudo)
+  "${sudo_cmd[@]}" apt-get update -qq
+  DEBIAN_FRONTEND=noninteractive "${sudo_cmd[@]}" apt-get install -y -qq --no-install-recommends "${missing[@]}"
+fi
+
+[ "${DAMA_SETUP_NO_BUILD:-0}" = 1 ] && exit 0
+
+build_dir="${DAMA_BUILD_DIR:-build}"
+jobs="$(nproc)"
+if [ ! -f "$build_dir/CMakeCache.txt" ]; then
+  cmake -S . -B "$build_dir" -DCMAKE_BUILD_TYPE=Release
+fi
+cmake --build "$build_dir" -j "$jobs"

@@ -1,0 +1,45 @@
+#pragma once
+// Progress bar for long loops, on stderr: stage, i/N, it/s, ETA and a few named values.
+// On a terminal it redraws one line; elsewhere (logs, CI) it prints a line every few seconds.
+// Silent when the log level is below kInfo (--quiet).
+#include <chrono>
+#include <string>
+#include <utility>
+#include <vector>
+
+namespace dama {
+
+class ProgressBar {
+ public:
+  using Values = std::vector<std::pair<std::string, double>>;
+
+  ProgressBar(std::string stage, long total, double line_interval_s = 5.0);
+  ~ProgressBar();
+  ProgressBar(const ProgressBar&) = delete;
+  ProgressBar& operator=(const ProgressBar&) = delete;
+
+  // done: iterations completed so far (0..total); values: e.g. {{"loss", 0.12}}.
+  void update(long done, const Values& values = {});
+  // Prints the final line once (also called by the destructor).
+  void finish();
+
+  // The text of one progress line, for tests and logs.
+  static std::string format_line(const std::string& stage, long done, long total, double elapsed_s,
+                                 const Values& values);
+
+ private:
+  using Clock = std::chrono::steady_clock;
+  void draw(bool final_line);
+
+  std::string stage_;
+  long total_;
+  long done_ = 0;
+  Values values_;
+  double line_interval_s_;
+  bool tty_;
+  bool finished_ = false;
+  Clock::time_point start_;
+  Clock::time_point last_draw_;
+};
+
+}  // namespace dama

@@ -1,0 +1,29 @@
+find_package(GTest REQUIRED)
+include(GoogleTest)
+
+# tests/test_<module>[_<topic>].cpp -> one executable linked against dama_<module>
+# (or dama_core when no such module exists), its tests registered one by one with CTest.
+file(GLOB test_sources CONFIGURE_DEPENDS ${CMAKE_CURRENT_SOURCE_DIR}/test_*.cpp)
+add_library(dama_test_support STATIC support/test_support.cpp)
+target_link_libraries(dama_test_support PUBLIC dama_core_base GTest::gtest)
+target_include_directories(dama_test_support PUBLIC ${CMAKE_CURRENT_SOURCE_DIR})
+target_compile_definitions(dama_test_support PUBLIC DAMA_TEST_PYTHON="/usr/bin/python3"
+                           DAMA_TEST_SOURCE_DIR="${CMAKE_CURRENT_SOURCE_DIR}")
+
+foreach(src ${test_sources})
+  get_filename_component(name ${src} NAME_WE)
+  string(REGEX MATCH "^test_([a-z]+)" _ ${name})
+  set(module_target dama_${CMAKE_MATCH_1})
+  if(CMAKE_MATCH_1 STREQUAL "core")
+    set(module_target dama_core_base)
+  elseif(NOT TARGET ${module_target})
+    set(module_target dama_core)
+  endif()
+  add_executable(${name} ${src})
+  target_link_libraries(${name} PRIVATE ${module_target} dama_test_support GTest::gtest_main)
+  if(NOT CMAKE_MATCH_1 STREQUAL "core")
+    target_precompile_headers(${name} REUSE_FROM dama_pch)
+  endif()
+  gtest_discover_tests(${name} DISCOVERY_MODE PRE_TEST DISCOVERY_TIMEOUT 60
+                       WORKING_DIRECTORY ${CMAKE_CURRENT_BINARY_DIR})
+endforeach()
