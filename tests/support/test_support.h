@@ -31,13 +31,13 @@ void write_bytes(const std::filesystem::path& path, const std::string& bytes);
 }  // namespace dama::test
 
 // Expects `statement` to throw dama::Error whose message contains `needle` (e.g. the file name).
-#define EXPECT_DAMA_ERROR(statement, needle)                                           \
-  do {                                                                                 \
-    try {                                                                              \
-      statement;                                                                       \
-      ADD_FAILURE() << "expected dama::Error containing '" << (needle) << "'";         \
-    } catch (const dama::Error& e) {                                                   \
-      EXPECT_NE(std::string(e.what()).find(needle), std::string::npos)                 \
-          << "error message '" << e.what() << "' lacks '" << (needle) << "'";          \
-    }                                                                                  \
+#define EXPECT_DAMA_ERROR(statement, needle)                                   \
+  do {                                                                         \
+    try {                                                                      \
+      statement;                                                               \
+      ADD_FAILURE() << "expected dama::Error containing '" << (needle) << "'"; \
+    } catch (const dama::Error& e) {                                           \
+      EXPECT_NE(std::string(e.what()).find(needle), std::string::npos)         \
+          << "error message '" << e.what() << "' lacks '" << (needle) << "'";  \
+    }                                                                          \
   } while (0)

@@ -45,7 +45,8 @@ void write_atomic(const fs::path& path, const std::function<void(const fs::path&
 void write_file_atomic(const fs::path& path, const std::string& bytes) {
   write_atomic(path, [&](const fs::path& tmp) {
     std::ofstream out(tmp, std::ios::binary);
-    require(out.good(), path.string(), std::string("cannot open for writing: ") + std::strerror(errno));
+    require(out.good(), path.string(),
+            std::string("cannot open for writing: ") + std::strerror(errno));
     out.write(bytes.data(), static_cast<std::streamsize>(bytes.size()));
     out.close();
     require(!out.fail(), path.string(), "write failed (disk full?)");

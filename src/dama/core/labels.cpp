@@ -21,13 +21,20 @@ int label_from_name(const std::string& name, const std::string& source) {
 
 const std::string& label_name(int id) {
   const auto& names = label_names();
-  require(id >= 0 && id < static_cast<int>(names.size()), "label", "unknown label id " + std::to_string(id));
+  require(id >= 0 && id < static_cast<int>(names.size()), "label",
+          "unknown label id " + std::to_string(id));
   return names[id];
 }
 
 std::array<std::uint8_t, 3> label_color(int id) {
   static const std::array<std::array<std::uint8_t, 3>, kNumLabels> colors = {{
-      {0, 0, 0}, {255, 204, 170}, {110, 60, 20}, {60, 60, 200}, {220, 40, 40}, {40, 160, 60}, {240, 200, 40},
+      {0, 0, 0},
+      {255, 204, 170},
+      {110, 60, 20},
+      {60, 60, 200},
+      {220, 40, 40},
+      {40, 160, 60},
+      {240, 200, 40},
   }};
   require(id >= 0 && id < kNumLabels, "label", "unknown label id " + std::to_string(id));
   return colors[id];

@@ -7,7 +7,15 @@
 
 namespace dama {
 
-enum Label : int { kBackground = 0, kSkin = 1, kHair = 2, kShoes = 3, kUpper = 4, kLower = 5, kOuter = 6 };
+enum Label : int {
+  kBackground = 0,
+  kSkin = 1,
+  kHair = 2,
+  kShoes = 3,
+  kUpper = 4,
+  kLower = 5,
+  kOuter = 6
+};
 constexpr int kNumLabels = 7;
 
 const std::vector<std::string>& label_names();  // indexed by id

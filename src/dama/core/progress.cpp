@@ -34,7 +34,9 @@ ProgressBar::ProgressBar(std::string stage, long total, double line_interval_s)
       start_(Clock::now()),
       last_draw_(start_) {}
 
-ProgressBar::~ProgressBar() { finish(); }
+ProgressBar::~ProgressBar() {
+  finish();
+}
 
 std::string ProgressBar::format_line(const std::string& stage, long done, long total,
                                      double elapsed_s, const Values& values) {

@@ -9,7 +9,9 @@ namespace dama {
 class Rng {
  public:
   explicit Rng(std::uint64_t seed) : seed_(seed), engine_(mix(seed)) {}
-  Rng derive(std::uint64_t stream) const { return Rng(mix(seed_ ^ mix(stream + 0x9E3779B97F4A7C15ull))); }
+  Rng derive(std::uint64_t stream) const {
+    return Rng(mix(seed_ ^ mix(stream + 0x9E3779B97F4A7C15ull)));
+  }
 
   double uniform(double lo = 0.0, double hi = 1.0) {
     return lo + (hi - lo) * std::uniform_real_distribution<double>(0.0, 1.0)(engine_);

@@ -26,7 +26,9 @@ Vec3 Camera::to_world(Vec3 c) const {
           m[2] * d.x + m[6] * d.y + m[10] * d.z};
 }
 
-Vec3 Camera::centre() const { return to_world({0, 0, 0}); }
+Vec3 Camera::centre() const {
+  return to_world({0, 0, 0});
+}
 
 Vec3 Camera::project(Vec3 world) const {
   const Vec3 c = to_camera(world);
@@ -42,11 +44,14 @@ Vec3 Camera::unproject(double x, double y, double depth) const {
 }
 
 at::Tensor Camera::K_tensor() const {
-  return at::tensor(std::vector<double>(K.begin(), K.end()), at::kDouble).view({3, 3}).to(at::kFloat);
+  return at::tensor(std::vector<double>(K.begin(), K.end()), at::kDouble)
+      .view({3, 3})
+      .to(at::kFloat);
 }
 
 at::Tensor Camera::world_to_camera_tensor() const {
-  return at::tensor(std::vector<double>(world_to_camera.begin(), world_to_camera.end()), at::kDouble)
+  return at::tensor(std::vector<double>(world_to_camera.begin(), world_to_camera.end()),
+                    at::kDouble)
       .view({4, 4})
       .to(at::kFloat);
 }
@@ -73,15 +78,16 @@ void validate_camera(const Camera& cam, const std::string& source) {
   }
   const double det = m[0] * (m[5] * m[10] - m[6] * m[9]) - m[1] * (m[4] * m[10] - m[6] * m[8]) +
                      m[2] * (m[4] * m[9] - m[5] * m[8]);
-  require(worst < 1e-4 && det > 0, source, "world_to_camera is not a rigid transform (rotation not orthonormal)");
+  require(worst < 1e-4 && det > 0, source,
+          "world_to_camera is not a rigid transform (rotation not orthonormal)");
 }
 
 Camera look_at(Vec3 eye, Vec3 target, Vec3 up, double fov_x_deg, int width, int height,
                std::string name) {
-  const Vec3 z = normalized(target - eye);      // forward
-  Vec3 x = normalized(cross(z, up));  // right
+  const Vec3 z = normalized(target - eye);  // forward
+  Vec3 x = normalized(cross(z, up));        // right
   if (norm(x) == 0) x = normalized(cross(z, Vec3{0, 0, 1}));
-  const Vec3 y = cross(z, x);         // down: image rows grow against world up
+  const Vec3 y = cross(z, x);  // down: image rows grow against world up
   Camera cam;
   cam.name = std::move(name);
   cam.width = width;
@@ -109,7 +115,8 @@ std::vector<Camera> orbit_cameras(const OrbitSpec& spec) {
                                         spec.radius * std::cos(elev) * std::cos(az)};
     char name[64];
     std::snprintf(name, sizeof name, "%s_%03d", spec.name_prefix.c_str(), i);
-    cams.push_back(look_at(eye, spec.target, {0, 1, 0}, spec.fov_x_deg, spec.width, spec.height, name));
+    cams.push_back(
+        look_at(eye, spec.target, {0, 1, 0}, spec.fov_x_deg, spec.width, spec.height, name));
   }
   return cams;
 }

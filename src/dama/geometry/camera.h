@@ -23,9 +23,9 @@ struct Camera {
   double cx() const { return K[2]; }
   double cy() const { return K[5]; }
 
-  Vec3 to_camera(Vec3 world) const;   // world point -> camera frame
-  Vec3 to_world(Vec3 camera) const;   // camera-frame point -> world
-  Vec3 centre() const;                // camera centre in world
+  Vec3 to_camera(Vec3 world) const;  // world point -> camera frame
+  Vec3 to_world(Vec3 camera) const;  // camera-frame point -> world
+  Vec3 centre() const;               // camera centre in world
   // World point -> (pixel x, pixel y, camera-space depth z). x, y undefined for z <= 0.
   Vec3 project(Vec3 world) const;
   // Pixel (x, y) at camera-space depth z -> world point.
