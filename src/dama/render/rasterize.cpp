@@ -1,0 +1,268 @@
+// The autograd boundary: validates inputs, owns every buffer as a tensor and calls the plain-C++
+// CPU kernels. The background and the expected-depth division are ordinary libtorch ops on top of
+// the one custom autograd function.
+#include "dama/render/rasterize.h"
+
+#include <torch/torch.h>
+
+#include <climits>
+#include <cstring>
+
+#include "dama/core/error.h"
+#include "dama/render/cpu/raster_cpu.h"
+
+namespace dama::render {
+namespace {
+
+using torch::autograd::AutogradContext;
+using torch::autograd::variable_list;
+
+cpu::CameraParams camera_params(const geometry::Camera& camera, const RasterSettings& settings) {
+  cpu::CameraParams p{};
+  const auto& m = camera.world_to_camera;
+  for (int r = 0; r < 3; ++r) {
+    for (int c = 0; c < 3; ++c) p.R[3 * r + c] = m[4 * r + c];
+    p.t[r] = m[4 * r + 3];
+  }
+  for (int k = 0; k < 9; ++k) p.K[k] = camera.K[k];
+  p.width = camera.width;
+  p.height = camera.height;
+  p.near_plane = settings.near_plane;
+  p.far_plane = settings.far_plane;
+  return p;
+}
+
+at::Tensor pod_to_tensor(const void* data, size_t bytes) {
+  at::Tensor t = at::empty({static_cast<int64_t>(bytes)}, at::kByte);
+  std::memcpy(t.data_ptr<uint8_t>(), data, bytes);
+  return t;
+}
+
+template <typename S>
+cpu::SplatInputs<S> splat_inputs(const at::Tensor& means, const at::Tensor& quats,
+                                 const at::Tensor& scales, const at::Tensor& opacities,
+                                 const at::Tensor& features) {
+  cpu::SplatInputs<S> in;
+  in.means = means.data_ptr<S>();
+  in.quats = quats.data_ptr<S>();
+  in.scales = scales.data_ptr<S>();
+  in.opacities = opacities.data_ptr<S>();
+  in.features = features.data_ptr<S>();
+  in.count = means.size(0);
+  in.channels = static_cast<int>(features.size(1));
+  return in;
+}
+
+template <typename S>
+variable_list forward_impl(AutogradContext* ctx, const at::Tensor& means, const at::Tensor& quats,
+                           const at::Tensor& scales, const at::Tensor& opacities,
+                           const at::Tensor& features, const cpu::CameraParams& cam,
+                           int64_t tile_size) {
+  const cpu::SplatInputs<S> in = splat_inputs<S>(means, quats, scales, opacities, features);
+  const int64_t n = in.count;
+  const int64_t C = in.channels;
+  const int64_t H = cam.height, W = cam.width;
+  const cpu::TileGrid grid =
+      cpu::make_tile_grid(cam.width, cam.height, static_cast<int>(tile_size));
+
+  at::Tensor projected = at::empty(
+      {std::max<int64_t>(1, n) * static_cast<int64_t>(sizeof(cpu::ProjectedSplat<S>))}, at::kByte);
+  auto* proj = reinterpret_cast<cpu::ProjectedSplat<S>*>(projected.data_ptr<uint8_t>());
+  at::Tensor visible = at::empty({n}, at::kByte);
+  cpu::project(in, cam, proj, visible.data_ptr<uint8_t>());
+
+  at::Tensor order = at::empty({n}, at::kInt);
+  at::Tensor entry_base = at::empty({n + 1}, at::kInt);
+  int64_t entries = 0;
+  const int64_t visible_count =
+      cpu::sort_and_count(proj, visible.data_ptr<uint8_t>(), n, grid, order.data_ptr<int32_t>(),
+                          entry_base.data_ptr<int32_t>(), &entries);
+  require(entries <= INT_MAX, "splats", "too many (tile, splat) pairs for one image");
+  at::Tensor tile_offset = at::empty({grid.count() + 1}, at::kInt);
+  at::Tensor tile_splats = at::empty({entries}, at::kInt);
+  at::Tensor entry_slot = at::empty({entries}, at::kInt);
+  cpu::fill_tiles(proj, order.data_ptr<int32_t>(), entry_base.data_ptr<int32_t>(), visible_count,
+                  grid, tile_offset.data_ptr<int32_t>(), tile_splats.data_ptr<int32_t>(),
+                  entry_slot.data_ptr<int32_t>());
+
+  const auto opts = means.options();
+  at::Tensor out_features = at::empty({H, W, C}, opts);
+  at::Tensor out_alpha = at::empty({H, W, 1}, opts);
+  at::Tensor out_depth = at::empty({H, W, 1}, opts);
+  at::Tensor out_normals = at::empty({H, W, 3}, opts);
+  at::Tensor out_median = at::empty({H, W, 1}, opts);
+  at::Tensor final_T = at::empty({H, W}, opts);
+  at::Tensor last = at::empty({H, W}, at::kInt);
+  cpu::ForwardOutputs<S> out{out_features.data_ptr<S>(), out_alpha.data_ptr<S>(),
+                             out_depth.data_ptr<S>(),    out_normals.data_ptr<S>(),
+                             out_median.data_ptr<S>(),   final_T.data_ptr<S>(),
+                             last.data_ptr<int32_t>()};
+  cpu::forward(proj, in.features, in.channels, grid, tile_offset.data_ptr<int32_t>(),
+               tile_splats.data_ptr<int32_t>(), out);
+
+  ctx->save_for_backward({means, quats, scales, opacities, features});
+  auto& sd = ctx->saved_data;
+  sd["projected"] = projected;
+  sd["order"] = order;
+  sd["entry_base"] = entry_base;
+  sd["tile_offset"] = tile_offset;
+  sd["tile_splats"] = tile_splats;
+  sd["entry_slot"] = entry_slot;
+  sd["final_T"] = final_T;
+  sd["last"] = last;
+  sd["camera"] = pod_to_tensor(&cam, sizeof cam);
+  sd["tile_size"] = tile_size;
+  sd["visible_count"] = visible_count;
+  ctx->mark_non_differentiable({out_median});
+  return {out_features, out_alpha, out_depth, out_normals, out_median};
+}
+
+template <typename S>
+variable_list backward_impl(AutogradContext* ctx, const variable_list& grads) {
+  const variable_list saved = ctx->get_saved_variables();
+  const at::Tensor &means = saved[0], &quats = saved[1], &scales = saved[2], &opacities = saved[3],
+                   &features = saved[4];
+  const cpu::SplatInputs<S> in = splat_inputs<S>(means, quats, scales, opacities, features);
+  auto& sd = ctx->saved_data;
+  cpu::CameraParams cam;
+  std::memcpy(&cam, sd["camera"].toTensor().data_ptr<uint8_t>(), sizeof cam);
+  const cpu::TileGrid grid =
+      cpu::make_tile_grid(cam.width, cam.height, static_cast<int>(sd["tile_size"].toInt()));
+  const at::Tensor projected = sd["projected"].toTensor();
+  const at::Tensor order = sd["order"].toTensor();
+  const at::Tensor entry_base = sd["entry_base"].toTensor();
+  const at::Tensor tile_offset = sd["tile_offset"].toTensor();
+  const at::Tensor tile_splats = sd["tile_splats"].toTensor();
+  const at::Tensor entry_slot = sd["entry_slot"].toTensor();
+  const at::Tensor final_T = sd["final_T"].toTensor();
+  const at::Tensor last = sd["last"].toTensor();
+  const int64_t visible_count = sd["visible_count"].toInt();
+  const auto* proj = reinterpret_cast<const cpu::ProjectedSplat<S>*>(projected.data_ptr<uint8_t>());
+
+  auto cotangent = [&](int i, at::IntArrayRef shape) {
+    const at::Tensor& g = grads[i];
+    return g.defined() ? g.to(means.scalar_type()).contiguous() : at::zeros(shape, means.options());
+  };
+  const int64_t H = cam.height, W = cam.width, C = in.channels;
+  const at::Tensor g_features = cotangent(0, {H, W, C});
+  const at::Tensor g_alpha = cotangent(1, {H, W, 1});
+  const at::Tensor g_depth = cotangent(2, {H, W, 1});
+  const at::Tensor g_normals = cotangent(3, {H, W, 3});
+
+  at::Tensor slots =
+      at::empty({tile_splats.numel() * cpu::Slot::size(in.channels)}, means.options());
+  cpu::PixelCotangents<S> cot{g_features.data_ptr<S>(), g_alpha.data_ptr<S>(),
+                              g_depth.data_ptr<S>(), g_normals.data_ptr<S>()};
+  cpu::backward_tiles(proj, in.features, in.channels, grid, tile_offset.data_ptr<int32_t>(),
+                      tile_splats.data_ptr<int32_t>(), final_T.data_ptr<S>(),
+                      last.data_ptr<int32_t>(), cot, slots.data_ptr<S>());
+
+  at::Tensor d_means = at::zeros_like(means);
+  at::Tensor d_quats = at::zeros_like(quats);
+  at::Tensor d_scales = at::zeros_like(scales);
+  at::Tensor d_opacities = at::zeros_like(opacities);
+  at::Tensor d_features = at::zeros_like(features);
+  cpu::SplatGradients<S> out{d_means.data_ptr<S>(), d_quats.data_ptr<S>(), d_scales.data_ptr<S>(),
+                             d_opacities.data_ptr<S>(), d_features.data_ptr<S>()};
+  cpu::backward_splats(in, cam, proj, order.data_ptr<int32_t>(), entry_base.data_ptr<int32_t>(),
+                       visible_count, entry_slot.data_ptr<int32_t>(), slots.data_ptr<S>(), out);
+  return {d_means, d_quats, d_scales, d_opacities, d_features, at::Tensor(), at::Tensor()};
+}
+
+class RasterizeFunction : public torch::autograd::Function<RasterizeFunction> {
+ public:
+  // Outputs: features (H,W,C) Σ w c, alpha (H,W,1), depth sum (H,W,1) Σ w z, normals (H,W,3),
+  // median depth (H,W,1, non-differentiable).
+  static variable_list forward(AutogradContext* ctx, at::Tensor means, at::Tensor quats,
+                               at::Tensor scales, at::Tensor opacities, at::Tensor features,
+                               const cpu::CameraParams& cam, int64_t tile_size) {
+    if (means.scalar_type() == at::kDouble) {
+      return forward_impl<double>(ctx, means, quats, scales, opacities, features, cam, tile_size);
+    }
+    return forward_impl<float>(ctx, means, quats, scales, opacities, features, cam, tile_size);
+  }
+
+  static variable_list backward(AutogradContext* ctx, variable_list grads) {
+    if (ctx->get_saved_variables()[0].scalar_type() == at::kDouble) {
+      return backward_impl<double>(ctx, grads);
+    }
+    return backward_impl<float>(ctx, grads);
+  }
+};
+
+void check_tensor(const at::Tensor& t, const std::string& field, int64_t rows, int64_t cols,
+                  at::ScalarType dtype) {
+  require(t.defined(), field, "is undefined");
+  require(t.device().is_cpu(), field, "must be on the CPU");
+  require(t.scalar_type() == dtype, field,
+          std::string("must have the dtype of splats.means (") + c10::toString(dtype) + ")");
+  const bool ok = cols < 0 ? (t.dim() == 1 && t.size(0) == rows) ||
+                                 (t.dim() == 2 && t.size(0) == rows && t.size(1) == 1)
+                           : t.dim() == 2 && t.size(0) == rows && (cols == 0 || t.size(1) == cols);
+  if (!ok) {
+    std::string want = cols < 0
+                           ? "(N) or (N,1)"
+                           : "(N," + (cols == 0 ? std::string("C") : std::to_string(cols)) + ")";
+    require(false, field,
+            "has shape " + c10::str(t.sizes()) + ", expected " + want +
+                " with N = " + std::to_string(rows));
+  }
+}
+
+}  // namespace
+
+int64_t validate_splats(const Splats& s, const RasterSettings& settings) {
+  require(s.means.defined(), "splats.means", "is undefined");
+  require(s.means.dim() == 2 && s.means.size(1) == 3, "splats.means",
+          "has shape " + c10::str(s.means.sizes()) + ", expected (N,3)");
+  const at::ScalarType dtype = s.means.scalar_type();
+  require(dtype == at::kFloat || dtype == at::kDouble, "splats.means",
+          "must be float32 or float64");
+  const int64_t n = s.means.size(0);
+  require(n < INT_MAX, "splats.means", "too many splats");
+  check_tensor(s.means, "splats.means", n, 3, dtype);
+  check_tensor(s.quats, "splats.quats", n, 4, dtype);
+  check_tensor(s.scales, "splats.scales", n, 2, dtype);
+  check_tensor(s.opacities, "splats.opacities", n, -1, dtype);
+  check_tensor(s.features, "splats.features", n, 0, dtype);
+  const int64_t C = s.features.size(1);
+  require(C >= 1, "splats.features", "needs at least one channel");
+  if (settings.background.defined()) {
+    require(settings.background.dim() == 1 && settings.background.size(0) == C,
+            "settings.background",
+            "has shape " + c10::str(settings.background.sizes()) + ", expected (" +
+                std::to_string(C) + ")");
+    require(settings.background.device().is_cpu(), "settings.background", "must be on the CPU");
+  }
+  require(settings.near_plane > 0 && settings.far_plane > settings.near_plane,
+          "settings.near_plane", "needs 0 < near_plane < far_plane");
+  require(settings.tile_size >= 1 && settings.tile_size <= 64, "settings.tile_size",
+          "must be in [1, 64]");
+  return C;
+}
+
+RenderResult rasterize(const Splats& splats, const geometry::Camera& camera,
+                       const RasterSettings& settings) {
+  const int64_t C = validate_splats(splats, settings);
+  geometry::validate_camera(camera, camera.name.empty() ? "camera" : "camera " + camera.name);
+  const cpu::CameraParams cam = camera_params(camera, settings);
+  const int64_t n = splats.means.size(0);
+  const variable_list out = RasterizeFunction::apply(
+      splats.means.contiguous(), splats.quats.contiguous(), splats.scales.contiguous(),
+      splats.opacities.reshape({n}).contiguous(), splats.features.contiguous(), cam,
+      static_cast<int64_t>(settings.tile_size));
+
+  RenderResult r;
+  r.alpha = out[1];
+  r.features = out[0];
+  if (settings.background.defined()) {
+    const at::Tensor bg = settings.background.to(splats.means.scalar_type()).view({1, 1, C});
+    r.features = r.features + (1 - r.alpha) * bg;
+  }
+  r.depth = out[2] / at::where(r.alpha > 0, r.alpha, at::ones_like(r.alpha));
+  r.normals = out[3];
+  r.median_depth = out[4];
+  return r;
+}
+
+}  // namespace dama::render

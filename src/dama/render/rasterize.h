@@ -1,0 +1,48 @@
+#pragma once
+// render::rasterize: the differentiable 2DGS surfel rasterizer every stage renders through.
+// Semantics (REFERENCE.md §A; the exact rules and the choices made where it is silent are in
+// docs/rasterizer.md): ray–splat intersection, screen low-pass filter, 3σ footprint, α clamp 0.99,
+// α < 1/255 skipped, early stop before T(1−α) < 1e-4, front-to-back order by centre depth,
+// camera-facing normals. Gradients flow to means, quats, scales, opacities, features (and to the
+// background when it requires grad) through one autograd function; median_depth is detached.
+#include <ATen/core/Tensor.h>
+
+#include <string>
+
+#include "dama/geometry/camera.h"
+
+namespace dama::render {
+
+// All tensors on the CPU, one floating dtype: float32 (normal use) or float64 (the whole pipeline,
+// kernels included, then runs in double; used by finite-difference tests).
+struct Splats {
+  at::Tensor means;      // (N,3) world
+  at::Tensor quats;      // (N,4) (w,x,y,z); normalised inside (the VJP goes through it)
+  at::Tensor scales;     // (N,2) linear s_u, s_v
+  at::Tensor opacities;  // (N) in [0,1]
+  at::Tensor features;   // (N,C), C ≥ 1: RGB, label probabilities, indicator channels...
+};
+
+struct RasterSettings {
+  at::Tensor background;     // (C), or undefined = zeros
+  float near_plane = 0.01f;  // splats whose centre depth is outside [near, far] are culled
+  float far_plane = 1e4f;
+  int tile_size = 16;  // 1..64; the image does not depend on it
+};
+
+struct RenderResult {
+  at::Tensor features;      // (H,W,C) Σ w c + T_final · background
+  at::Tensor alpha;         // (H,W,1) 1 − T_final
+  at::Tensor depth;         // (H,W,1) expected depth Σ w z / alpha, 0 where alpha = 0
+  at::Tensor median_depth;  // (H,W,1) z of the last contributor with T > 0.5, 0 if none; detached
+  at::Tensor normals;       // (H,W,3) world frame, Σ w n with n facing the camera (not normalised)
+};
+
+RenderResult rasterize(const Splats& splats, const geometry::Camera& camera,
+                       const RasterSettings& settings = {});
+
+// Checks shapes, dtypes, devices and the background; throws dama::Error naming the offending
+// field ("splats.means", "settings.background", ...). Returns C.
+int64_t validate_splats(const Splats& splats, const RasterSettings& settings);
+
+}  // namespace dama::render
