@@ -1,0 +1,411 @@
+// PLY (meshes, generic access, splats) and OBJ: round trips, hand-built inputs, bad input.
+#include <ATen/ATen.h>
+#include <gtest/gtest.h>
+
+#include <algorithm>
+#include <cmath>
+#include <cstring>
+
+#include "dama/core/atomic_write.h"
+#include "dama/core/error.h"
+#include "dama/io/mesh_io.h"
+#include "dama/io/ply.h"
+#include "dama/io/splat_ply.h"
+#include "support/test_support.h"
+
+namespace fs = std::filesystem;
+using namespace dama;
+
+namespace {
+
+// A tetrahedron with normals and colours on the 8-bit grid.
+io::MeshData tetrahedron() {
+  io::MeshData m;
+  m.vertices =
+      at::tensor({0.f, 0.f, 0.f, 1.f, 0.f, 0.f, 0.f, 1.f, 0.f, 0.f, 0.f, 1.25f}).view({4, 3});
+  m.faces = at::tensor({0, 2, 1, 0, 1, 3, 0, 3, 2, 1, 2, 3}, at::kLong).view({4, 3});
+  m.normals =
+      at::tensor({-1.f, -1.f, -1.f, 1.f, 0.f, 0.f, 0.f, 1.f, 0.f, 0.f, 0.f, 1.f}).view({4, 3});
+  m.colors = at::tensor({0.f, 51.f, 102.f, 153.f, 204.f, 255.f, 10.f, 20.f, 30.f, 255.f, 0.f, 7.f})
+                 .view({4, 3}) /
+             255.0f;
+  return m;
+}
+
+// Builds binary PLY bodies with a chosen byte order.
+class Bytes {
+ public:
+  explicit Bytes(bool big_endian) : big_(big_endian) {}
+  template <typename T>
+  Bytes& put(T v) {
+    char b[sizeof(T)];
+    std::memcpy(b, &v, sizeof(T));
+    if (big_) std::reverse(b, b + sizeof(T));
+    data_.append(b, sizeof(T));
+    return *this;
+  }
+  const std::string& str() const { return data_; }
+
+ private:
+  bool big_;
+  std::string data_;
+};
+
+// Two quads sharing an edge, written with doubles, int list counts, uint indices and
+// properties the reader must skip (including a list in the vertex element and a trailing
+// element after the faces).
+std::string binary_quads(bool big_endian) {
+  std::string header = std::string("ply\nformat ") +
+                       (big_endian ? "binary_big_endian" : "binary_little_endian") +
+                       " 1.0\n"
+                       "comment hand-built\n"
+                       "element camera 1\nproperty float view\n"
+                       "element vertex 6\n"
+                       "property double x\nproperty double y\nproperty double z\n"
+                       "property float confidence\n"
+                       "property list uchar float extra\n"
+                       "property uchar red\nproperty uchar green\nproperty uchar blue\n"
+                       "element face 2\n"
+                       "property list int uint vertex_indices\nproperty ushort flags\n"
+                       "element edge 1\nproperty int vertex1\nproperty int vertex2\n"
+                       "end_header\n";
+  Bytes b(big_endian);
+  b.put(7.0f);  // camera
+  for (int i = 0; i < 6; ++i) {
+    b.put(double(i % 3)).put(double(i / 3)).put(0.5 * i);
+    b.put(0.25f);
+    b.put(std::uint8_t(i % 3));
+    for (int k = 0; k < i % 3; ++k) b.put(float(k));
+    b.put(std::uint8_t(10 * i)).put(std::uint8_t(20 * i)).put(std::uint8_t(40 * i));
+  }
+  b.put(std::int32_t(4)).put(0u).put(1u).put(4u).put(3u).put(std::uint16_t(9));
+  b.put(std::int32_t(4)).put(1u).put(2u).put(5u).put(4u).put(std::uint16_t(9));
+  b.put(std::int32_t(0)).put(std::int32_t(1));
+  return header + b.str();
+}
+
+void expect_quads(const io::MeshData& m) {
+  ASSERT_EQ(m.vertices.sizes(), (at::IntArrayRef{6, 3}));
+  for (int i = 0; i < 6; ++i) {
+    EXPECT_FLOAT_EQ(m.vertices[i][0].item<float>(), float(i % 3));
+    EXPECT_FLOAT_EQ(m.vertices[i][1].item<float>(), float(i / 3));
+    EXPECT_FLOAT_EQ(m.vertices[i][2].item<float>(), 0.5f * i);
+    EXPECT_NEAR(m.colors[i][2].item<float>(), 40.0 * i / 255.0, 1e-6);
+  }
+  EXPECT_FALSE(m.normals.defined());
+  const at::Tensor want = at::tensor({0, 1, 4, 0, 4, 3, 1, 2, 5, 1, 5, 4}, at::kLong).view({4, 3});
+  EXPECT_TRUE(at::equal(m.faces, want)) << m.faces;
+}
+
+int files_in(const fs::path& dir) {
+  int n = 0;
+  for ([[maybe_unused]] const auto& e : fs::directory_iterator(dir)) ++n;
+  return n;
+}
+
+}  // namespace
+
+// ---- PLY meshes ------------------------------------------------------------------------------
+
+TEST(PlyMesh, RoundTripWithNormalsAndColors) {
+  test::TempDir dir;
+  const io::MeshData m = tetrahedron();
+  io::write_ply_mesh(dir / "t.ply", m);
+  const io::MeshData back = io::read_ply_mesh(dir / "t.ply");
+  EXPECT_TRUE(at::equal(back.vertices, m.vertices));
+  EXPECT_TRUE(at::equal(back.faces, m.faces));
+  EXPECT_EQ(back.faces.scalar_type(), at::kLong);
+  EXPECT_TRUE(at::equal(back.normals, m.normals));
+  EXPECT_TRUE(at::allclose(back.colors, m.colors, 0, 1e-6));
+  EXPECT_EQ(files_in(dir.path()), 1);
+}
+
+TEST(PlyMesh, RoundTripWithoutOptionalsAndWithoutFaces) {
+  test::TempDir dir;
+  io::MeshData m = tetrahedron();
+  m.normals = at::Tensor();
+  m.colors = at::Tensor();
+  io::write_ply_mesh(dir / "plain.ply", m);
+  const io::MeshData back = io::read_ply_mesh(dir / "plain.ply");
+  EXPECT_TRUE(at::equal(back.vertices, m.vertices));
+  EXPECT_TRUE(at::equal(back.faces, m.faces));
+  EXPECT_FALSE(back.normals.defined());
+  EXPECT_FALSE(back.colors.defined());
+  m.faces = at::Tensor();
+  io::write_ply_mesh(dir / "points.ply", m);
+  EXPECT_EQ(io::read_ply_mesh(dir / "points.ply").faces.sizes(), (at::IntArrayRef{0, 3}));
+}
+
+TEST(PlyMesh, HeaderDescribesWhatWasWritten) {
+  test::TempDir dir;
+  io::write_ply_mesh(dir / "t.ply", tetrahedron());
+  const io::PlyHeader h = io::read_ply_header(dir / "t.ply");
+  EXPECT_EQ(h.format, io::PlyFormat::kBinaryLittleEndian);
+  ASSERT_EQ(h.elements.size(), 2u);
+  EXPECT_EQ(h.elements[0].name, "vertex");
+  EXPECT_EQ(h.elements[0].count, 4);
+  ASSERT_EQ(h.elements[0].properties.size(), 9u);
+  EXPECT_EQ(h.elements[0].properties[6].name, "red");
+  EXPECT_EQ(h.elements[0].properties[6].type, io::PlyType::kUInt8);
+  EXPECT_EQ(h.elements[1].name, "face");
+  EXPECT_TRUE(h.elements[1].properties[0].is_list);
+  // Header + 4 vertices * (9 floats... 6 floats + 3 bytes) + 4 faces * (1 + 3 ints).
+  EXPECT_EQ(fs::file_size(dir / "t.ply"), h.data_offset + 4 * 27 + 4 * 13);
+}
+
+TEST(PlyMesh, ReadsBinaryBothByteOrdersSkippingUnknownProperties) {
+  test::TempDir dir;
+  for (bool big : {false, true}) {
+    const fs::path p = dir / (big ? "be.ply" : "le.ply");
+    test::write_bytes(p, binary_quads(big));
+    expect_quads(io::read_ply_mesh(p));
+  }
+}
+
+TEST(PlyMesh, ReadsAsciiWithFloatColorsAndPolygons) {
+  test::TempDir dir;
+  const std::string text =
+      "ply\r\nformat ascii 1.0\r\n"
+      "comment made by hand\n"
+      "element vertex 5\n"
+      "property float x\nproperty float y\nproperty float z\n"
+      "property float nx\nproperty float ny\nproperty float nz\n"
+      "property list uchar int tags\n"
+      "property float red\nproperty float green\nproperty float blue\n"
+      "element face 2\n"
+      "property uchar kind\nproperty list uchar int vertex_index\n"
+      "end_header\n"
+      "0 0 0  0 0 1  0      0.1 0.2 0.3\n"
+      "1 0 0  0 0 1  2 5 6  0.4 0.5 0.6\n"
+      "1 1 0  0 0 1  1 7    0.7 0.8 0.9\n"
+      "0 1 0  0 0 1  0      1 1 1\n"
+      "0.5 2 -1e-3  0 0 1  0  0 0 0\n"
+      "1 5 0 1 2 4 3\n"
+      "2 3 0 2 1\n";
+  test::write_bytes(dir / "a.ply", text);
+  const io::MeshData m = io::read_ply_mesh(dir / "a.ply");
+  ASSERT_EQ(m.vertices.size(0), 5);
+  EXPECT_FLOAT_EQ(m.vertices[4][2].item<float>(), -1e-3f);
+  EXPECT_FLOAT_EQ(m.colors[1][1].item<float>(), 0.5f);
+  EXPECT_FLOAT_EQ(m.normals[3][2].item<float>(), 1.0f);
+  // The pentagon becomes a fan of 3 triangles, then the triangle.
+  const at::Tensor want = at::tensor({0, 1, 2, 0, 2, 4, 0, 4, 3, 0, 2, 1}, at::kLong).view({4, 3});
+  EXPECT_TRUE(at::equal(m.faces, want)) << m.faces;
+}
+
+TEST(PlyCorrupt, TruncatedBinaryNamed) {
+  test::TempDir dir;
+  const std::string full = binary_quads(false);
+  for (std::size_t cut : {std::size_t(40), std::size_t(60)}) {
+    test::write_bytes(dir / "cut.ply", full.substr(0, full.size() - cut));
+    EXPECT_DAMA_ERROR(io::read_ply_mesh(dir / "cut.ply"), "cut.ply");
+    EXPECT_DAMA_ERROR(io::read_ply_mesh(dir / "cut.ply"), "truncated");
+  }
+  io::write_ply_mesh(dir / "t.ply", tetrahedron());
+  const std::string bytes = read_file(dir / "t.ply");
+  test::write_bytes(dir / "t_cut.ply", bytes.substr(0, bytes.size() - 5));
+  EXPECT_DAMA_ERROR(io::read_ply_mesh(dir / "t_cut.ply"), "t_cut.ply");
+  // A header promising far more rows than the file holds.
+  std::string huge = bytes;
+  huge.replace(huge.find("element vertex 4"), 16, "element vertex 999999999");
+  test::write_bytes(dir / "huge.ply", huge);
+  EXPECT_DAMA_ERROR(io::read_ply_mesh(dir / "huge.ply"), "huge.ply");
+}
+
+TEST(PlyCorrupt, BadHeadersNamed) {
+  test::TempDir dir;
+  const auto expect_bad = [&](const std::string& name, const std::string& text,
+                              const std::string& needle) {
+    test::write_bytes(dir / name, text);
+    EXPECT_DAMA_ERROR(io::read_ply_mesh(dir / name), name);
+    EXPECT_DAMA_ERROR(io::read_ply_mesh(dir / name), needle);
+  };
+  expect_bad("notply.ply", "solid cube\nfacet normal 0 0 1\n", "not a PLY");
+  expect_bad("noend.ply", "ply\nformat ascii 1.0\nelement vertex 1\nproperty float x\n",
+             "end_header");
+  expect_bad("type.ply",
+             "ply\nformat ascii 1.0\nelement vertex 1\nproperty float128 x\nend_header\n",
+             "float128");
+  expect_bad("format.ply", "ply\nformat binary_middle_endian 1.0\nend_header\n", "format");
+  expect_bad("noxyz.ply",
+             "ply\nformat ascii 1.0\nelement vertex 1\nproperty float x\nend_header\n1\n", "'y'");
+  expect_bad("empty.ply", "", "empty");
+}
+
+TEST(PlyCorrupt, BadAsciiValuesAndIndicesNamed) {
+  test::TempDir dir;
+  const std::string head =
+      "ply\nformat ascii 1.0\nelement vertex 3\nproperty float x\nproperty float y\n"
+      "property float z\nelement face 1\nproperty list uchar int vertex_indices\nend_header\n";
+  test::write_bytes(dir / "token.ply", head + "0 0 0\n1 zero 0\n0 1 0\n3 0 1 2\n");
+  EXPECT_DAMA_ERROR(io::read_ply_mesh(dir / "token.ply"), "token.ply");
+  EXPECT_DAMA_ERROR(io::read_ply_mesh(dir / "token.ply"), "line 11");
+  test::write_bytes(dir / "index.ply", head + "0 0 0\n1 0 0\n0 1 0\n3 0 1 3\n");
+  EXPECT_DAMA_ERROR(io::read_ply_mesh(dir / "index.ply"), "index.ply");
+  EXPECT_DAMA_ERROR(io::read_ply_mesh(dir / "index.ply"), "vertex 3");
+  test::write_bytes(dir / "short.ply", head + "0 0 0\n1 0 0\n0 1 0\n3 0 1\n");
+  EXPECT_DAMA_ERROR(io::read_ply_mesh(dir / "short.ply"), "short.ply");
+  EXPECT_DAMA_ERROR(io::read_ply_mesh(dir / "missing.ply"), "missing.ply");
+}
+
+TEST(PlyMesh, WriterRejectsBadTensorsNamingFile) {
+  test::TempDir dir;
+  io::MeshData m = tetrahedron();
+  m.faces = at::tensor({0, 1, 9}, at::kLong).view({1, 3});
+  EXPECT_DAMA_ERROR(io::write_ply_mesh(dir / "idx.ply", m), "idx.ply");
+  m = tetrahedron();
+  m.colors = at::zeros({3, 3});
+  EXPECT_DAMA_ERROR(io::write_ply_mesh(dir / "col.ply", m), "col.ply");
+  EXPECT_EQ(files_in(dir.path()), 0);
+}
+
+// ---- OBJ -------------------------------------------------------------------------------------
+
+TEST(Obj, RoundTripWithColorsAndNormals) {
+  test::TempDir dir;
+  io::MeshData m = tetrahedron();
+  m.vertices = m.vertices + 1.0f / 3.0f;  // values that need all 9 significant digits
+  io::write_obj(dir / "t.obj", m);
+  const io::MeshData back = io::read_obj(dir / "t.obj");
+  EXPECT_TRUE(at::equal(back.vertices, m.vertices));
+  EXPECT_TRUE(at::equal(back.faces, m.faces));
+  EXPECT_TRUE(at::equal(back.colors, m.colors));
+  EXPECT_TRUE(at::equal(back.normals, m.normals));
+  m.colors = at::Tensor();
+  m.normals = at::Tensor();
+  io::write_obj(dir / "plain.obj", m);
+  const io::MeshData plain = io::read_obj(dir / "plain.obj");
+  EXPECT_FALSE(plain.colors.defined());
+  EXPECT_FALSE(plain.normals.defined());
+  EXPECT_NE(read_file(dir / "plain.obj").find("\nf 1 3 2\n"), std::string::npos);
+}
+
+TEST(Obj, ReadsIndexFormsNegativeIndicesAndPolygons) {
+  test::TempDir dir;
+  test::write_bytes(dir / "q.obj",
+                    "# comment\r\nmtllib x.mtl\no thing\ng part\n"
+                    "v 0 0 0 255 0 0\nv 1 0 0 0 255 0\nv 1 1 0 0 0 255\nv 0 1 0 255 255 255\n"
+                    "vt 0 0\nvt 1 0\nvn 0 0 1\n"
+                    "usemtl m\ns off\n"
+                    "f 1/1/1 2/2/1 3/1/1 4/2/1\n"
+                    "f -4//1 -2//1 -1//1\n"
+                    "f 1/1 2/2 3/1\n"
+                    "l 1 2\n");
+  const io::MeshData m = io::read_obj(dir / "q.obj");
+  ASSERT_EQ(m.vertices.size(0), 4);
+  const at::Tensor want = at::tensor({0, 1, 2, 0, 2, 3, 0, 2, 3, 0, 1, 2}, at::kLong).view({4, 3});
+  EXPECT_TRUE(at::equal(m.faces, want)) << m.faces;
+  ASSERT_TRUE(m.colors.defined());  // 0..255 colours are rescaled
+  EXPECT_FLOAT_EQ(m.colors[1][1].item<float>(), 1.0f);
+  EXPECT_FLOAT_EQ(m.colors[0][1].item<float>(), 0.0f);
+  ASSERT_TRUE(m.normals.defined());
+  EXPECT_FLOAT_EQ(m.normals[3][2].item<float>(), 1.0f);
+}
+
+TEST(ObjCorrupt, BadNumbersAndIndicesNamedWithLine) {
+  test::TempDir dir;
+  test::write_bytes(dir / "num.obj", "v 0 0 0\nv 1 x 0\n");
+  EXPECT_DAMA_ERROR(io::read_obj(dir / "num.obj"), "num.obj");
+  EXPECT_DAMA_ERROR(io::read_obj(dir / "num.obj"), "line 2");
+  test::write_bytes(dir / "range.obj", "v 0 0 0\nv 1 0 0\nv 0 1 0\nf 1 2 4\n");
+  EXPECT_DAMA_ERROR(io::read_obj(dir / "range.obj"), "range.obj");
+  test::write_bytes(dir / "neg.obj", "v 0 0 0\nv 1 0 0\nv 0 1 0\nf -1 -2 -4\n");
+  EXPECT_DAMA_ERROR(io::read_obj(dir / "neg.obj"), "neg.obj");
+  test::write_bytes(dir / "zero.obj", "v 0 0 0\nv 1 0 0\nv 0 1 0\nf 0 1 2\n");
+  EXPECT_DAMA_ERROR(io::read_obj(dir / "zero.obj"), "line 4");
+  test::write_bytes(dir / "cut.obj", "v 0 0 0\nv 1 0 0\nv 0 1 0\nf 1 2\n");
+  EXPECT_DAMA_ERROR(io::read_obj(dir / "cut.obj"), "cut.obj");
+  EXPECT_DAMA_ERROR(io::read_obj(dir / "absent.obj"), "absent.obj");
+}
+
+// ---- splat PLY -------------------------------------------------------------------------------
+
+namespace {
+
+io::SplatCloud random_splats(int n, int scale_cols) {
+  at::manual_seed(11);
+  io::SplatCloud s;
+  s.means = at::randn({n, 3});
+  s.quats = at::randn({n, 4}) * 3;  // not normalised on purpose
+  s.scales = at::rand({n, scale_cols}) * 0.05 + 1e-3;
+  s.opacities = at::rand({n}) * 0.98 + 0.01;
+  s.colors = at::rand({n, 3});
+  return s;
+}
+
+}  // namespace
+
+TEST(SplatPly, StandardLayoutAndStoredActivations) {
+  test::TempDir dir;
+  const io::SplatCloud s = random_splats(50, 3);
+  io::write_splat_ply(dir / "s.ply", s);
+  const io::PlyHeader h = io::read_ply_header(dir / "s.ply");
+  ASSERT_EQ(h.elements.size(), 1u);
+  std::vector<std::string> names;
+  for (const auto& p : h.elements[0].properties) {
+    EXPECT_EQ(p.type, io::PlyType::kFloat32) << p.name;
+    names.push_back(p.name);
+  }
+  const std::vector<std::string> standard = {
+      "x",       "y",       "z",       "nx",      "ny",    "nz",    "f_dc_0", "f_dc_1", "f_dc_2",
+      "opacity", "scale_0", "scale_1", "scale_2", "rot_0", "rot_1", "rot_2",  "rot_3"};
+  EXPECT_EQ(names, standard);
+
+  io::PlyRequest req;
+  for (const auto& n : standard) req["vertex"].insert(n);
+  const io::PlyContent raw = io::read_ply(dir / "s.ply", req);
+  const auto& col = raw.elements.at("vertex").scalars;
+  for (int i = 0; i < 50; i += 7) {
+    const double o = s.opacities[i].item<double>();
+    EXPECT_NEAR(col.at("opacity")[i], std::log(o / (1 - o)), 1e-4);
+    EXPECT_NEAR(col.at("scale_1")[i], std::log(s.scales[i][1].item<double>()), 1e-5);
+    EXPECT_NEAR(col.at("f_dc_2")[i], (s.colors[i][2].item<double>() - 0.5) / 0.28209479177387814,
+                1e-5);
+    const at::Tensor q = s.quats[i] / s.quats[i].norm();
+    EXPECT_NEAR(col.at("rot_0")[i], q[0].item<double>(), 1e-6);  // w first
+    // nx ny nz: the rotation's third axis.
+    const double w = q[0].item<double>(), x = q[1].item<double>(), y = q[2].item<double>();
+    EXPECT_NEAR(col.at("nz")[i], 1 - 2 * (x * x + y * y), 1e-5);
+    EXPECT_NEAR(col.at("ny")[i], 2 * (y * q[3].item<double>() - w * x), 1e-5);
+  }
+}
+
+TEST(SplatPly, RoundTripThreeScales) {
+  test::TempDir dir;
+  const io::SplatCloud s = random_splats(40, 3);
+  io::write_splat_ply(dir / "s.ply", s);
+  const io::SplatCloud back = io::read_splat_ply(dir / "s.ply");
+  EXPECT_TRUE(at::allclose(back.means, s.means, 0, 1e-7));
+  EXPECT_TRUE(at::allclose(back.scales, s.scales, 1e-5, 1e-8));
+  EXPECT_TRUE(at::allclose(back.opacities, s.opacities, 1e-4, 1e-6));
+  EXPECT_TRUE(at::allclose(back.colors, s.colors, 0, 1e-6));
+  const at::Tensor qn = s.quats / s.quats.norm(2, {1}, true);
+  EXPECT_TRUE(at::allclose(back.quats, qn, 0, 1e-6));
+}
+
+TEST(SplatPly, SurfelScalesGetThirdThicknessScale) {
+  test::TempDir dir;
+  const io::SplatCloud s = random_splats(30, 2);
+  io::write_splat_ply(dir / "surfels.ply", s, 2e-4f);
+  const io::SplatCloud back = io::read_splat_ply(dir / "surfels.ply");
+  ASSERT_EQ(back.scales.sizes(), (at::IntArrayRef{30, 3}));
+  EXPECT_TRUE(at::allclose(back.scales.slice(1, 0, 2), s.scales, 1e-5, 1e-8));
+  EXPECT_TRUE(at::allclose(back.scales.select(1, 2), at::full({30}, 2e-4f), 1e-5, 0));
+}
+
+TEST(SplatPly, ErrorsNameFile) {
+  test::TempDir dir;
+  io::SplatCloud s = random_splats(5, 3);
+  s.scales[2][1] = 0.0f;
+  EXPECT_DAMA_ERROR(io::write_splat_ply(dir / "zero.ply", s), "zero.ply");
+  s = random_splats(5, 3);
+  s.colors = at::zeros({4, 3});
+  EXPECT_DAMA_ERROR(io::write_splat_ply(dir / "rows.ply", s), "rows.ply");
+  io::write_ply_mesh(dir / "mesh.ply", tetrahedron());
+  EXPECT_DAMA_ERROR(io::read_splat_ply(dir / "mesh.ply"), "mesh.ply");
+  EXPECT_DAMA_ERROR(io::read_splat_ply(dir / "mesh.ply"), "f_dc_0");
+  io::write_splat_ply(dir / "ok.ply", random_splats(20, 3));
+  const std::string bytes = read_file(dir / "ok.ply");
+  test::write_bytes(dir / "cut.ply", bytes.substr(0, bytes.size() - 10));
+  EXPECT_DAMA_ERROR(io::read_splat_ply(dir / "cut.ply"), "cut.ply");
+}
