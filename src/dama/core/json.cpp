@@ -8,7 +8,7 @@ Json read_json(const std::filesystem::path& path) {
   const std::string text = read_file(path);
   try {
     return Json::parse(text);
-  } catch (const nlohmann::json::parse_error& e) {
+  } catch (const nlohmann::json::exception& e) {  // parse_error, or out_of_range (1e999)
     throw Error(path.string(), std::string("invalid JSON: ") + e.what());
   }
 }
