@@ -53,68 +53,91 @@ cpu::SplatInputs<S> splat_inputs(const at::Tensor& means, const at::Tensor& quat
   return in;
 }
 
+// Everything the forward pass produces; the tensors after `median` are kept for the backward.
+struct ForwardState {
+  at::Tensor features, alpha, depth_sum, normals, median;
+  at::Tensor projected, order, entry_base, tile_offset, tile_splats, entry_slot, final_T, last;
+  int64_t visible_count = 0;
+  int64_t evaluations = -1;  // counted only when asked for
+};
+
 template <typename S>
-variable_list forward_impl(AutogradContext* ctx, const at::Tensor& means, const at::Tensor& quats,
-                           const at::Tensor& scales, const at::Tensor& opacities,
-                           const at::Tensor& features, const cpu::CameraParams& cam,
-                           int64_t tile_size) {
+ForwardState run_forward(const at::Tensor& means, const at::Tensor& quats, const at::Tensor& scales,
+                         const at::Tensor& opacities, const at::Tensor& features,
+                         const cpu::CameraParams& cam, int64_t tile_size, bool count_evaluations) {
   const cpu::SplatInputs<S> in = splat_inputs<S>(means, quats, scales, opacities, features);
   const int64_t n = in.count;
   const int64_t C = in.channels;
   const int64_t H = cam.height, W = cam.width;
   const cpu::TileGrid grid =
       cpu::make_tile_grid(cam.width, cam.height, static_cast<int>(tile_size));
+  ForwardState st;
 
-  at::Tensor projected = at::empty(
+  st.projected = at::empty(
       {std::max<int64_t>(1, n) * static_cast<int64_t>(sizeof(cpu::ProjectedSplat<S>))}, at::kByte);
-  auto* proj = reinterpret_cast<cpu::ProjectedSplat<S>*>(projected.data_ptr<uint8_t>());
-  at::Tensor visible = at::empty({n}, at::kByte);
+  auto* proj = reinterpret_cast<cpu::ProjectedSplat<S>*>(st.projected.data_ptr<uint8_t>());
+  const at::Tensor visible = at::empty({n}, at::kByte);
   cpu::project(in, cam, proj, visible.data_ptr<uint8_t>());
 
-  at::Tensor order = at::empty({n}, at::kInt);
-  at::Tensor entry_base = at::empty({n + 1}, at::kInt);
+  st.order = at::empty({n}, at::kInt);
+  st.entry_base = at::empty({n + 1}, at::kInt);
   int64_t entries = 0;
-  const int64_t visible_count =
-      cpu::sort_and_count(proj, visible.data_ptr<uint8_t>(), n, grid, order.data_ptr<int32_t>(),
-                          entry_base.data_ptr<int32_t>(), &entries);
+  st.visible_count =
+      cpu::sort_and_count(proj, visible.data_ptr<uint8_t>(), n, grid, st.order.data_ptr<int32_t>(),
+                          st.entry_base.data_ptr<int32_t>(), &entries);
   require(entries <= INT_MAX, "splats", "too many (tile, splat) pairs for one image");
-  at::Tensor tile_offset = at::empty({grid.count() + 1}, at::kInt);
-  at::Tensor tile_splats = at::empty({entries}, at::kInt);
-  at::Tensor entry_slot = at::empty({entries}, at::kInt);
-  cpu::fill_tiles(proj, order.data_ptr<int32_t>(), entry_base.data_ptr<int32_t>(), visible_count,
-                  grid, tile_offset.data_ptr<int32_t>(), tile_splats.data_ptr<int32_t>(),
-                  entry_slot.data_ptr<int32_t>());
+  st.tile_offset = at::empty({grid.count() + 1}, at::kInt);
+  st.tile_splats = at::empty({entries}, at::kInt);
+  st.entry_slot = at::empty({entries}, at::kInt);
+  cpu::fill_tiles(proj, st.order.data_ptr<int32_t>(), st.entry_base.data_ptr<int32_t>(),
+                  st.visible_count, grid, st.tile_offset.data_ptr<int32_t>(),
+                  st.tile_splats.data_ptr<int32_t>(), st.entry_slot.data_ptr<int32_t>());
 
   const auto opts = means.options();
-  at::Tensor out_features = at::empty({H, W, C}, opts);
-  at::Tensor out_alpha = at::empty({H, W, 1}, opts);
-  at::Tensor out_depth = at::empty({H, W, 1}, opts);
-  at::Tensor out_normals = at::empty({H, W, 3}, opts);
-  at::Tensor out_median = at::empty({H, W, 1}, opts);
-  at::Tensor final_T = at::empty({H, W}, opts);
-  at::Tensor last = at::empty({H, W}, at::kInt);
-  cpu::ForwardOutputs<S> out{out_features.data_ptr<S>(), out_alpha.data_ptr<S>(),
-                             out_depth.data_ptr<S>(),    out_normals.data_ptr<S>(),
-                             out_median.data_ptr<S>(),   final_T.data_ptr<S>(),
-                             last.data_ptr<int32_t>()};
-  cpu::forward(proj, in.features, in.channels, grid, tile_offset.data_ptr<int32_t>(),
-               tile_splats.data_ptr<int32_t>(), out);
+  st.features = at::empty({H, W, C}, opts);
+  st.alpha = at::empty({H, W, 1}, opts);
+  st.depth_sum = at::empty({H, W, 1}, opts);
+  st.normals = at::empty({H, W, 3}, opts);
+  st.median = at::empty({H, W, 1}, opts);
+  st.final_T = at::empty({H, W}, opts);
+  st.last = at::empty({H, W}, at::kInt);
+  at::Tensor tile_evaluations;
+  cpu::ForwardOutputs<S> out{st.features.data_ptr<S>(),  st.alpha.data_ptr<S>(),
+                             st.depth_sum.data_ptr<S>(), st.normals.data_ptr<S>(),
+                             st.median.data_ptr<S>(),    st.final_T.data_ptr<S>(),
+                             st.last.data_ptr<int32_t>()};
+  if (count_evaluations) {
+    tile_evaluations = at::zeros({grid.count()}, at::kLong);
+    out.tile_evaluations = tile_evaluations.data_ptr<int64_t>();
+  }
+  cpu::forward(proj, in.features, in.channels, grid, st.tile_offset.data_ptr<int32_t>(),
+               st.tile_splats.data_ptr<int32_t>(), out);
+  if (count_evaluations) st.evaluations = tile_evaluations.sum().item<int64_t>();
+  return st;
+}
 
+template <typename S>
+variable_list forward_impl(AutogradContext* ctx, const at::Tensor& means, const at::Tensor& quats,
+                           const at::Tensor& scales, const at::Tensor& opacities,
+                           const at::Tensor& features, const cpu::CameraParams& cam,
+                           int64_t tile_size) {
+  ForwardState st =
+      run_forward<S>(means, quats, scales, opacities, features, cam, tile_size, false);
   ctx->save_for_backward({means, quats, scales, opacities, features});
   auto& sd = ctx->saved_data;
-  sd["projected"] = projected;
-  sd["order"] = order;
-  sd["entry_base"] = entry_base;
-  sd["tile_offset"] = tile_offset;
-  sd["tile_splats"] = tile_splats;
-  sd["entry_slot"] = entry_slot;
-  sd["final_T"] = final_T;
-  sd["last"] = last;
+  sd["projected"] = st.projected;
+  sd["order"] = st.order;
+  sd["entry_base"] = st.entry_base;
+  sd["tile_offset"] = st.tile_offset;
+  sd["tile_splats"] = st.tile_splats;
+  sd["entry_slot"] = st.entry_slot;
+  sd["final_T"] = st.final_T;
+  sd["last"] = st.last;
   sd["camera"] = pod_to_tensor(&cam, sizeof cam);
   sd["tile_size"] = tile_size;
-  sd["visible_count"] = visible_count;
-  ctx->mark_non_differentiable({out_median});
-  return {out_features, out_alpha, out_depth, out_normals, out_median};
+  sd["visible_count"] = st.visible_count;
+  ctx->mark_non_differentiable({st.median});
+  return {st.features, st.alpha, st.depth_sum, st.normals, st.median};
 }
 
 template <typename S>
@@ -239,6 +262,29 @@ int64_t validate_splats(const Splats& s, const RasterSettings& settings) {
   require(settings.tile_size >= 1 && settings.tile_size <= 64, "settings.tile_size",
           "must be in [1, 64]");
   return C;
+}
+
+RasterStats raster_stats(const Splats& splats, const geometry::Camera& camera,
+                         const RasterSettings& settings) {
+  validate_splats(splats, settings);
+  geometry::validate_camera(camera, camera.name.empty() ? "camera" : "camera " + camera.name);
+  const cpu::CameraParams cam = camera_params(camera, settings);
+  const int64_t n = splats.means.size(0);
+  at::NoGradGuard no_grad;
+  const at::Tensor means = splats.means.contiguous(), quats = splats.quats.contiguous(),
+                   scales = splats.scales.contiguous(),
+                   opacities = splats.opacities.reshape({n}).contiguous(),
+                   features = splats.features.contiguous();
+  const ForwardState st = means.scalar_type() == at::kDouble
+                              ? run_forward<double>(means, quats, scales, opacities, features, cam,
+                                                    settings.tile_size, true)
+                              : run_forward<float>(means, quats, scales, opacities, features, cam,
+                                                   settings.tile_size, true);
+  RasterStats stats;
+  stats.visible_splats = st.visible_count;
+  stats.tile_entries = st.tile_splats.numel();
+  stats.evaluations = st.evaluations;
+  return stats;
 }
 
 RenderResult rasterize(const Splats& splats, const geometry::Camera& camera,

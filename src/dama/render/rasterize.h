@@ -41,6 +41,17 @@ struct RenderResult {
 RenderResult rasterize(const Splats& splats, const geometry::Camera& camera,
                        const RasterSettings& settings = {});
 
+// What one rasterize() call does (benchmarks, logs).
+struct RasterStats {
+  int64_t visible_splats = 0;  // splats that survived culling
+  int64_t tile_entries = 0;    // (tile, splat) pairs after binning
+  int64_t evaluations = 0;     // forward ray–splat evaluations (pixel × splat pairs tried)
+};
+
+// Runs the forward pass without autograd and reports its statistics.
+RasterStats raster_stats(const Splats& splats, const geometry::Camera& camera,
+                         const RasterSettings& settings = {});
+
 // Checks shapes, dtypes, devices and the background; throws dama::Error naming the offending
 // field ("splats.means", "settings.background", ...). Returns C.
 int64_t validate_splats(const Splats& splats, const RasterSettings& settings);

@@ -1,5 +1,7 @@
 #include "dama/render/cpu/raster_cpu.h"
 
+#include "dama/render/cpu/lanes.h"
+
 #include <ATen/Parallel.h>
 
 #include <algorithm>
@@ -84,97 +86,148 @@ void radix_sort(std::vector<uint32_t>& keys, std::vector<int32_t>& ids) {
   }
 }
 
-// Per-thread state of the forward pass: one tile's pixel accumulators.
+// Per-thread state of the forward pass: one tile's pixel accumulators as structure of arrays with
+// row stride tile_size (padded by one pack so that whole packs can be loaded and stored), plus
+// per-lane buffers.
 template <typename S>
 struct ForwardScratch {
-  std::vector<S> T, features, depth, normals, median;
-  std::vector<int32_t> last;
-  std::vector<uint8_t> done;
-  ForwardScratch(int pixels, int channels)
-      : T(pixels),
-        features(static_cast<size_t>(pixels) * channels),
-        depth(pixels),
-        normals(static_cast<size_t>(pixels) * 3),
-        median(pixels),
-        last(pixels),
-        done(pixels) {}
-  void reset() {
-    std::fill(T.begin(), T.end(), S(1));
-    std::fill(features.begin(), features.end(), S(0));
-    std::fill(depth.begin(), depth.end(), S(0));
-    std::fill(normals.begin(), normals.end(), S(0));
-    std::fill(median.begin(), median.end(), S(0));
-    std::fill(last.begin(), last.end(), 0);
-    std::fill(done.begin(), done.end(), uint8_t(0));
-  }
+  using Int = typename Pack<S>::Int;
+  int P;
+  std::vector<S> T, depth, median, done, normals, features;  // normals: 3 planes, features: C
+  std::vector<Int> last;
+  std::vector<S> w;
+  ForwardScratch(int tile_size, int channels)
+      : P(tile_size * tile_size),
+        T(P + Pack<S>::kLanes),
+        depth(P + Pack<S>::kLanes),
+        median(P + Pack<S>::kLanes),
+        done(P + Pack<S>::kLanes),
+        normals(static_cast<size_t>(3) * P + Pack<S>::kLanes),
+        features(static_cast<size_t>(channels) * P + Pack<S>::kLanes),
+        last(P + Pack<S>::kLanes),
+        w(tile_size + Pack<S>::kLanes) {}
 };
 
 template <typename S>
 void forward_tile(const ProjectedSplat<S>* projected, const S* features, int channels,
                   const TileGrid& grid, const int32_t* tile_offset, const int32_t* tile_splats,
                   const ForwardOutputs<S>& out, int64_t tile, ForwardScratch<S>& st) {
+  using V = Vec<S>;
+  using M = Mask<S>;
+  constexpr int W = Pack<S>::kLanes;
   const TileBounds b = tile_bounds(grid, tile);
-  const int tw = b.width();
-  const int npix = b.pixels();
+  const int ts = grid.tile_size;
+  const int P = st.P;
   const int C = channels;
-  st.reset();
+  std::fill(st.T.begin(), st.T.end(), S(1));
+  std::fill(st.depth.begin(), st.depth.end(), S(0));
+  std::fill(st.median.begin(), st.median.end(), S(0));
+  std::fill(st.normals.begin(), st.normals.end(), S(0));
+  std::fill(st.features.begin(), st.features.end(), S(0));
+  std::fill(st.last.begin(), st.last.end(), 0);
+  int active = 0;
+  for (int rl = 0; rl < ts; ++rl) {
+    for (int cl = 0; cl < ts; ++cl) {
+      const bool inside = b.x0 + cl <= b.x1 && b.y0 + rl <= b.y1;
+      st.done[rl * ts + cl] = inside ? S(0) : S(1);  // pixels past the image edge never blend
+      active += inside ? 1 : 0;
+    }
+  }
 
   const int32_t begin = tile_offset[tile];
   const int32_t end = tile_offset[tile + 1];
-  int active = npix;
+  int64_t evaluations = 0;
+  const V lanes = lane_index<S>();
   for (int32_t pos = begin; pos < end && active > 0; ++pos) {
     const int32_t id = tile_splats[pos];
     const ProjectedSplat<S>& s = projected[id];
     const int c0 = std::max<int>(s.rect[0], b.x0), c1 = std::min<int>(s.rect[2], b.x1);
     const int r0 = std::max<int>(s.rect[1], b.y0), r1 = std::min<int>(s.rect[3], b.y1);
+    const int len = c1 - c0 + 1;
     const S* f = features + static_cast<int64_t>(id) * C;
+    const M contributor = Mask<S>{} + static_cast<typename Pack<S>::Int>(pos - begin + 1);
     for (int r = r0; r <= r1; ++r) {
-      const S py = S(r) + S(0.5);
-      for (int c = c0; c <= c1; ++c) {
-        const int p = (r - b.y0) * tw + (c - b.x0);
-        if (st.done[p]) continue;
-        Hit<S> h;
-        if (!evaluate(s, S(c) + S(0.5), py, &h)) continue;
-        const S T = st.T[p];
-        const S next = T * (S(1) - h.alpha);
-        if (next < S(kMinTransmittance)) {
-          st.done[p] = 1;
-          --active;
-          continue;
+      const RowSetup<S> row = make_row_setup(s, S(r) + S(0.5));
+      const int o = (r - b.y0) * ts + (c0 - b.x0);
+      int stops = 0;
+      for (int j0 = 0; j0 < len; j0 += W) {
+        const int q = o + j0;
+        const LanePack<S> e = eval_lanes(s, row, column_offsets(s, c0 + j0));
+        const M in_rect = (lanes + S(j0)) < S(len);
+        const V done = load(&st.done[q]);
+        const M live = in_rect & (e.alpha > S(0)) & (done == S(0));
+        evaluations += count_lanes<S>(in_rect & (done == S(0)));
+        const V t = load(&st.T[q]);
+        const V next = t * (S(1) - e.alpha);
+        const M stop = live & (next < S(kMinTransmittance));
+        const M blend = live & ~stop;
+        const V w = blend ? e.alpha * t : V{};
+        store(&st.w[j0], w);
+        store(&st.depth[q], load(&st.depth[q]) + w * e.z);
+        for (int k = 0; k < 3; ++k) {
+          S* n = &st.normals[static_cast<size_t>(k) * P + q];
+          store(n, load(n) + w * s.normal[k]);
         }
-        const S w = h.alpha * T;
-        S* acc = &st.features[static_cast<size_t>(p) * C];
-        for (int k = 0; k < C; ++k) acc[k] += w * f[k];
-        st.depth[p] += w * h.z;
-        for (int k = 0; k < 3; ++k) st.normals[3 * p + k] += w * s.normal[k];
-        if (T > S(kMedianTransmittance)) st.median[p] = h.z;
-        st.T[p] = next;
-        st.last[p] = pos - begin + 1;
+        store(&st.median[q], (blend & (t > S(kMedianTransmittance))) ? e.z : load(&st.median[q]));
+        store(&st.T[q], blend ? next : t);
+        store_int<S>(&st.last[q], blend ? contributor : load_int<S>(&st.last[q]));
+        store(&st.done[q], stop ? broadcast(S(1)) : done);
+        stops += count_lanes<S>(stop);
       }
+      for (int k = 0; k < C; ++k) {
+        S* F = &st.features[static_cast<size_t>(k) * P + o];
+        const S fk = f[k];
+        for (int j0 = 0; j0 < len; j0 += W) store(&F[j0], load(&F[j0]) + load(&st.w[j0]) * fk);
+      }
+      active -= stops;
     }
   }
 
   for (int r = b.y0; r <= b.y1; ++r) {
     for (int c = b.x0; c <= b.x1; ++c) {
-      const int p = (r - b.y0) * tw + (c - b.x0);
+      const int p = (r - b.y0) * ts + (c - b.x0);
       const int64_t g = static_cast<int64_t>(r) * grid.width + c;
-      std::copy_n(&st.features[static_cast<size_t>(p) * C], C, out.features + g * C);
-      std::copy_n(&st.normals[3 * static_cast<size_t>(p)], 3, out.normals + g * 3);
+      for (int k = 0; k < C; ++k) {
+        out.features[g * C + k] = st.features[static_cast<size_t>(k) * P + p];
+      }
+      for (int k = 0; k < 3; ++k)
+        out.normals[g * 3 + k] = st.normals[static_cast<size_t>(k) * P + p];
       out.alpha[g] = S(1) - st.T[p];
       out.final_T[g] = st.T[p];
       out.depth_sum[g] = st.depth[p];
       out.median[g] = st.median[p];
-      out.last[g] = st.last[p];
+      out.last[g] = static_cast<int32_t>(st.last[p]);
     }
   }
+  if (out.tile_evaluations) out.tile_evaluations[tile] = evaluations;
 }
 
-// Per-thread state of the backward pass.
+// Per-thread state of the backward pass: per-pixel running state and cotangents (structure of
+// arrays, row stride tile_size, padded by one pack), per-lane buffers and per-lane gradient
+// partial sums (Slot::size(C) planes of `stride` lanes).
 template <typename S>
 struct BackwardScratch {
-  std::vector<S> T, s_dot;
-  std::vector<int32_t> last;
-  explicit BackwardScratch(int pixels) : T(pixels), s_dot(pixels), last(pixels) {}
+  using Int = typename Pack<S>::Int;
+  int P, G, stride;
+  std::vector<S> T, s_dot, final_T, g_alpha, g_depth, g_normals, g_features;
+  std::vector<Int> last;
+  std::vector<S> q, w;
+  std::vector<S> acc;
+  BackwardScratch(int tile_size, int channels)
+      : P(tile_size * tile_size),
+        G(Slot::size(channels)),
+        stride(tile_size + Pack<S>::kLanes),
+        T(P + Pack<S>::kLanes),
+        s_dot(P + Pack<S>::kLanes),
+        final_T(P + Pack<S>::kLanes),
+        g_alpha(P + Pack<S>::kLanes),
+        g_depth(P + Pack<S>::kLanes),
+        g_normals(static_cast<size_t>(3) * P + Pack<S>::kLanes),
+        g_features(static_cast<size_t>(channels) * P + Pack<S>::kLanes),
+        last(P + Pack<S>::kLanes),
+        q(stride),
+        w(stride),
+        acc(static_cast<size_t>(G) * stride) {}
 };
 
 template <typename S>
@@ -182,18 +235,34 @@ void backward_tile(const ProjectedSplat<S>* projected, const S* features, int ch
                    const TileGrid& grid, const int32_t* tile_offset, const int32_t* tile_splats,
                    const S* final_T, const int32_t* last, const PixelCotangents<S>& cot, S* slots,
                    int64_t tile, BackwardScratch<S>& st) {
+  using V = Vec<S>;
+  using M = Mask<S>;
+  using Int = typename Pack<S>::Int;
+  constexpr int W = Pack<S>::kLanes;
   const TileBounds b = tile_bounds(grid, tile);
-  const int tw = b.width();
+  const int ts = grid.tile_size;
+  const int P = st.P;
   const int C = channels;
-  const int G = Slot::size(C);
+  const int G = st.G;
+  const int stride = st.stride;
+  std::fill(st.last.begin(), st.last.end(), 0);  // pixels past the image edge have no contributor
   int max_last = 0;
   for (int r = b.y0; r <= b.y1; ++r) {
     for (int c = b.x0; c <= b.x1; ++c) {
-      const int p = (r - b.y0) * tw + (c - b.x0);
+      const int p = (r - b.y0) * ts + (c - b.x0);
       const int64_t g = static_cast<int64_t>(r) * grid.width + c;
       st.T[p] = final_T[g];
+      st.final_T[p] = final_T[g];
       st.s_dot[p] = S(0);
       st.last[p] = last[g];
+      st.g_alpha[p] = cot.alpha[g];
+      st.g_depth[p] = cot.depth_sum[g];
+      for (int k = 0; k < 3; ++k) {
+        st.g_normals[static_cast<size_t>(k) * P + p] = cot.normals[3 * g + k];
+      }
+      for (int k = 0; k < C; ++k) {
+        st.g_features[static_cast<size_t>(k) * P + p] = cot.features[g * C + k];
+      }
       max_last = std::max(max_last, last[g]);
     }
   }
@@ -204,43 +273,72 @@ void backward_tile(const ProjectedSplat<S>* projected, const S* features, int ch
     std::fill_n(slots + e * G, G, S(0));
   }
 
+  const V lanes = lane_index<S>();
   for (int k = max_last - 1; k >= 0; --k) {
     const int32_t pos = begin + k;
     const int32_t id = tile_splats[pos];
     const ProjectedSplat<S>& s = projected[id];
-    S* slot = slots + static_cast<int64_t>(pos) * G;
-    std::fill_n(slot, G, S(0));
     const int c0 = std::max<int>(s.rect[0], b.x0), c1 = std::min<int>(s.rect[2], b.x1);
     const int r0 = std::max<int>(s.rect[1], b.y0), r1 = std::min<int>(s.rect[3], b.y1);
+    const int len = c1 - c0 + 1;
     const S* f = features + static_cast<int64_t>(id) * C;
+    S* acc = st.acc.data();
+    std::fill(st.acc.begin(), st.acc.end(), S(0));
+    const M position = Mask<S>{} + static_cast<Int>(k);
+
     for (int r = r0; r <= r1; ++r) {
-      const S py = S(r) + S(0.5);
-      for (int c = c0; c <= c1; ++c) {
-        const int p = (r - b.y0) * tw + (c - b.x0);
-        if (k >= st.last[p]) continue;
-        Hit<S> h;
-        if (!evaluate(s, S(c) + S(0.5), py, &h)) continue;
-        const int64_t g = static_cast<int64_t>(r) * grid.width + c;
-        const S one_minus = S(1) - h.alpha;
-        const S T = st.T[p] / one_minus;  // transmittance in front of this splat
-        const S w = h.alpha * T;
-        const S* gF = cot.features + g * C;
-        const S* gN = cot.normals + g * 3;
-        const S gD = cot.depth_sum[g];
-        S q = gD * h.z + gN[0] * s.normal[0] + gN[1] * s.normal[1] + gN[2] * s.normal[2];
-        for (int ch = 0; ch < C; ++ch) q += gF[ch] * f[ch];
-        const S dalpha = T * q - (st.s_dot[p] - cot.alpha[g] * final_T[g]) / one_minus;
-        st.s_dot[p] += w * q;
-        st.T[p] = T;
-        for (int ch = 0; ch < C; ++ch) slot[Slot::kFeatures + ch] += w * gF[ch];
-        for (int j = 0; j < 3; ++j) slot[Slot::kNormal + j] += w * gN[j];
-        S dL_dG = S(0);
-        if (!h.clamped) {
-          dL_dG = s.opacity * dalpha;
-          slot[Slot::kOpacity] += h.G * dalpha;
+      const RowSetup<S> row = make_row_setup(s, S(r) + S(0.5));
+      const int o = (r - b.y0) * ts + (c0 - b.x0);
+      for (int j0 = 0; j0 < len; j0 += W) {
+        const int q = o + j0;
+        const V dx = column_offsets(s, c0 + j0);
+        const LanePack<S> e = eval_lanes(s, row, dx);
+        const M valid =
+            ((lanes + S(j0)) < S(len)) & (e.alpha > S(0)) & (position < load_int<S>(&st.last[q]));
+        const V a = valid ? e.alpha : V{};
+        // ∂L/∂(this splat's colour, depth and normal) · (c, z, n) at these pixels.
+        V qv = load(&st.g_depth[q]) * e.z;
+        for (int m = 0; m < 3; ++m)
+          qv += load(&st.g_normals[static_cast<size_t>(m) * P + q]) * s.normal[m];
+        for (int c = 0; c < C; ++c)
+          qv += load(&st.g_features[static_cast<size_t>(c) * P + q]) * f[c];
+        // Un-blend: T in front of this splat, then ∂L/∂α.
+        const V one_minus = S(1) - a;
+        const V t = load(&st.T[q]) / one_minus;
+        const V w = a * t;
+        const V sd = load(&st.s_dot[q]);
+        const V dalpha = t * qv - (sd - load(&st.g_alpha[q]) * load(&st.final_T[q])) / one_minus;
+        store(&st.s_dot[q], valid ? sd + w * qv : sd);
+        store(&st.T[q], t);
+        store(&st.w[j0], w);
+        const M gate = valid & ~e.clamped;
+        const V dL_dG = gate ? s.opacity * dalpha : V{};
+        S* acc_j = acc + j0;
+        auto add = [&](int plane, const V& value) {
+          S* p = acc_j + plane * stride;
+          store(p, load(p) + value);
+        };
+        add(Slot::kOpacity, gate ? e.G * dalpha : V{});
+        for (int m = 0; m < 3; ++m) {
+          add(Slot::kNormal + m, w * load(&st.g_normals[static_cast<size_t>(m) * P + q]));
         }
-        accumulate_hit_vjp(s, h, dL_dG, w * gD, slot);
+        accumulate_geometry_vjp(s, row, dx, e, valid, dL_dG, w * load(&st.g_depth[q]), acc_j,
+                                stride);
       }
+      for (int c = 0; c < C; ++c) {
+        const S* gF = &st.g_features[static_cast<size_t>(c) * P + o];
+        S* af = acc + (Slot::kFeatures + c) * stride;
+        for (int j0 = 0; j0 < len; j0 += W) {
+          store(&af[j0], load(&af[j0]) + load(&st.w[j0]) * load(&gF[j0]));
+        }
+      }
+    }
+    // Lane partial sums → this (tile, splat) slot, in a fixed order.
+    S* slot = slots + static_cast<int64_t>(pos) * G;
+    for (int m = 0; m < G; ++m) {
+      S sum = S(0);
+      for (int j = 0; j < len; ++j) sum += acc[m * stride + j];
+      slot[m] = sum;
     }
   }
 }
@@ -338,9 +436,8 @@ template <typename S>
 void forward(const ProjectedSplat<S>* projected, const S* features, int channels,
              const TileGrid& grid, const int32_t* tile_offset, const int32_t* tile_splats,
              const ForwardOutputs<S>& out) {
-  const int pixels = grid.tile_size * grid.tile_size;
   parallel_dynamic(
-      grid.count(), [&] { return ForwardScratch<S>(pixels, channels); },
+      grid.count(), [&] { return ForwardScratch<S>(grid.tile_size, channels); },
       [&](ForwardScratch<S>& st, int64_t tile) {
         forward_tile(projected, features, channels, grid, tile_offset, tile_splats, out, tile, st);
       });
@@ -351,9 +448,8 @@ void backward_tiles(const ProjectedSplat<S>* projected, const S* features, int c
                     const TileGrid& grid, const int32_t* tile_offset, const int32_t* tile_splats,
                     const S* final_T, const int32_t* last, const PixelCotangents<S>& cot,
                     S* slots) {
-  const int pixels = grid.tile_size * grid.tile_size;
   parallel_dynamic(
-      grid.count(), [&] { return BackwardScratch<S>(pixels); },
+      grid.count(), [&] { return BackwardScratch<S>(grid.tile_size, channels); },
       [&](BackwardScratch<S>& st, int64_t tile) {
         backward_tile(projected, features, channels, grid, tile_offset, tile_splats, final_T, last,
                       cot, slots, tile, st);

@@ -66,6 +66,7 @@ struct ForwardOutputs {
   S* median;      // (H,W) z of the last contributor with T > 0.5, else 0
   S* final_T;     // (H,W) saved for the backward
   int32_t* last;  // (H,W) 1 + position (in its tile list) of the last contributor, 0 if none
+  int64_t* tile_evaluations = nullptr;  // optional (tiles): ray–splat evaluations per tile
 };
 
 template <typename S>

@@ -1,7 +1,8 @@
 #pragma once
-// 2DGS surfel math shared by the CPU kernels (and, later, a CUDA backend): per-splat projection and
-// bounding box, per-pixel ray–splat evaluation, and the per-pixel and per-splat VJPs.
-// Plain C++ on plain structs: no libtorch, no heap, no std containers.
+// 2DGS surfel math shared by the CPU kernels (and, later, a CUDA backend): per-splat projection,
+// bounding box and the per-splat VJP (in double), the data layout of a projected splat and of a
+// gradient slot. The per-pixel evaluation is in lanes.h. Plain C++ on plain structs: no libtorch,
+// no heap, no std containers.
 //
 // Notation (docs/rasterizer.md): M = K·[a_u | a_v | p_c] with a_u = R_c s_u t_u, a_v = R_c s_v t_v,
 // p_c = R_c p + t_c; rows M_u, M_v, M_w. The per-pixel code works in coordinates relative to the
@@ -182,59 +183,6 @@ DAMA_HOST_DEVICE inline bool project_splat(const SplatGeometry& g, double opacit
   return true;
 }
 
-// One ray–splat evaluation, with what its VJP needs.
-template <typename S>
-struct Hit {
-  S dx, dy;        // pixel centre − splat centre
-  S hu[3], hv[3];  // h_u, h_v
-  S p2;            // p̃₃ (the third component of h_u × h_v)
-  S u, v;          // splat-space intersection
-  S G;             // Gaussian value (after the low-pass min)
-  S alpha;         // min(0.99, o G)
-  S z;             // depth of this contribution
-  bool lowpass;    // the screen-space filter won the min
-  bool clamped;    // the 0.99 clamp was active
-};
-
-// Evaluates splat `s` at pixel centre (px, py). Returns false when it is skipped there: ray
-// parallel to the splat, outside the 3σ footprint (ρ > 9), or α < 1/255.
-template <typename S>
-DAMA_HOST_DEVICE inline bool evaluate(const ProjectedSplat<S>& s, S px, S py, Hit<S>* h) {
-  const S dx = px - s.centre[0];
-  const S dy = py - s.centre[1];
-  for (int k = 0; k < 3; ++k) {
-    h->hu[k] = s.hu0[k] + dx * s.mw[k];
-    h->hv[k] = s.hv0[k] + dy * s.mw[k];
-  }
-  const S p0 = h->hu[1] * h->hv[2] - h->hu[2] * h->hv[1];
-  const S p1 = h->hu[2] * h->hv[0] - h->hu[0] * h->hv[2];
-  const S p2 = h->hu[0] * h->hv[1] - h->hu[1] * h->hv[0];
-  if (p2 == S(0)) return false;
-  const S u = p0 / p2;
-  const S v = p1 / p2;
-  const S rho3 = u * u + v * v;
-  const S rho2 = S(kFilterInvSq) * (dx * dx + dy * dy);
-  const bool lowpass = !(rho3 <= rho2);
-  const S rho = lowpass ? rho2 : rho3;
-  if (!(rho <= S(kCutoffSq))) return false;
-  const S G = std::exp(S(-0.5) * rho);
-  const S a = s.opacity * G;
-  const bool clamped = a > S(kMaxAlpha);
-  const S alpha = clamped ? S(kMaxAlpha) : a;
-  if (alpha < S(kMinAlpha)) return false;
-  h->dx = dx;
-  h->dy = dy;
-  h->p2 = p2;
-  h->u = u;
-  h->v = v;
-  h->G = G;
-  h->alpha = alpha;
-  h->z = lowpass ? s.mw[2] : s.mw[0] * u + s.mw[1] * v + s.mw[2];
-  h->lowpass = lowpass;
-  h->clamped = clamped;
-  return true;
-}
-
 // Layout of one per-(tile, splat) gradient slot: partial sums over the tile's pixels.
 struct Slot {
   static constexpr int kHu = 0;  // Σ ∂h_u (3)
@@ -246,38 +194,6 @@ struct Slot {
   static constexpr int kFeatures = 15;  // ∂features (C)
   static constexpr int size(int channels) { return kFeatures + channels; }
 };
-
-// Adds the geometric part of one contribution's VJP to `slot`, given ∂L/∂G (zero when the clamp
-// was active) and ∂L/∂z of this contribution.
-template <typename S>
-DAMA_HOST_DEVICE inline void accumulate_hit_vjp(const ProjectedSplat<S>& s, const Hit<S>& h,
-                                                S dL_dG, S dL_dz, S* slot) {
-  if (h.lowpass) {
-    // ρ₂ = 2‖x − c‖²: ∂L/∂c = 2 G ∂L/∂G (x − c); z = M_w[2].
-    const S k = S(2) * h.G * dL_dG;
-    slot[Slot::kCentre] += k * h.dx;
-    slot[Slot::kCentre + 1] += k * h.dy;
-    slot[Slot::kMw + 2] += dL_dz;
-    return;
-  }
-  const S du = -h.G * h.u * dL_dG + dL_dz * s.mw[0];
-  const S dv = -h.G * h.v * dL_dG + dL_dz * s.mw[1];
-  const S inv = S(1) / h.p2;
-  const S dp[3] = {du * inv, dv * inv, -(du * h.u + dv * h.v) * inv};
-  // ∂h_u = h_v × ∂p̃, ∂h_v = ∂p̃ × h_u.
-  const S dhu[3] = {h.hv[1] * dp[2] - h.hv[2] * dp[1], h.hv[2] * dp[0] - h.hv[0] * dp[2],
-                    h.hv[0] * dp[1] - h.hv[1] * dp[0]};
-  const S dhv[3] = {dp[1] * h.hu[2] - dp[2] * h.hu[1], dp[2] * h.hu[0] - dp[0] * h.hu[2],
-                    dp[0] * h.hu[1] - dp[1] * h.hu[0]};
-  for (int k = 0; k < 3; ++k) {
-    slot[Slot::kHu + k] += dhu[k];
-    slot[Slot::kHv + k] += dhv[k];
-    slot[Slot::kMw + k] += h.dx * dhu[k] + h.dy * dhv[k];
-  }
-  slot[Slot::kMw + 0] += dL_dz * h.u;
-  slot[Slot::kMw + 1] += dL_dz * h.v;
-  slot[Slot::kMw + 2] += dL_dz;
-}
 
 // Gradients of one splat's inputs from its summed slot (in double).
 struct SplatGrads {

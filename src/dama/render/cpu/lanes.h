@@ -1,0 +1,224 @@
+#pragma once
+// Per-pixel 2DGS evaluation and its VJP on packs of pixels of one row: GCC/Clang vector extensions
+// (4 float lanes on baseline x86-64, 8 with AVX), explicitly SIMD and branch-free. The same
+// templates run on double packs (finite-difference tests), so both precisions share one code path.
+#include <cmath>
+#include <cstdint>
+#include <cstring>
+
+#include "dama/render/cpu/splat_math.h"
+
+namespace dama::render::cpu {
+
+#if defined(__AVX__)
+constexpr int kPackBytes = 32;
+#else
+constexpr int kPackBytes = 16;
+#endif
+
+template <typename S>
+struct Pack;
+template <>
+struct Pack<float> {
+  typedef float V __attribute__((vector_size(kPackBytes)));
+  typedef int32_t M __attribute__((vector_size(kPackBytes)));  // lane masks: 0 or −1
+  typedef int32_t Int;                                         // integer lane type
+  static constexpr int kLanes = kPackBytes / 4;
+};
+template <>
+struct Pack<double> {
+  typedef double V __attribute__((vector_size(kPackBytes)));
+  typedef int64_t M __attribute__((vector_size(kPackBytes)));
+  typedef int64_t Int;
+  static constexpr int kLanes = kPackBytes / 8;
+};
+
+template <typename S>
+using Vec = typename Pack<S>::V;
+template <typename S>
+using Mask = typename Pack<S>::M;
+
+template <typename S>
+inline Vec<S> broadcast(S x) {
+  return Vec<S>{} + x;
+}
+template <typename S>
+inline Vec<S> load(const S* p) {
+  Vec<S> v;
+  std::memcpy(&v, p, sizeof v);
+  return v;
+}
+template <typename S>
+inline void store(S* p, const Vec<S>& v) {
+  std::memcpy(p, &v, sizeof v);
+}
+template <typename S>
+inline Mask<S> load_int(const typename Pack<S>::Int* p) {
+  Mask<S> v;
+  std::memcpy(&v, p, sizeof v);
+  return v;
+}
+template <typename S>
+inline void store_int(typename Pack<S>::Int* p, const Mask<S>& v) {
+  std::memcpy(p, &v, sizeof v);
+}
+template <typename S>
+inline Vec<S> lane_index() {
+  Vec<S> v;
+  for (int i = 0; i < Pack<S>::kLanes; ++i) v[i] = S(i);
+  return v;
+}
+template <typename S>
+inline int count_lanes(const Mask<S>& m) {
+  int n = 0;
+  for (int i = 0; i < Pack<S>::kLanes; ++i) n += m[i] != 0 ? 1 : 0;
+  return n;
+}
+
+// e^x for x in [−87, 0]. float: a Cephes-style polynomial (≈1e-7 relative error); double: std::exp
+// per lane.
+inline Vec<float> exp_nonpositive(const Vec<float>& x) {
+  using V = Vec<float>;
+  using M = Mask<float>;
+  const M n = __builtin_convertvector(x * 1.44269504088896341f - 0.5f, M);  // ≈ round(x / ln 2)
+  const V fn = __builtin_convertvector(n, V);
+  const V r = (x - fn * 0.693359375f) + fn * 2.12194440e-4f;  // x − n ln 2
+  V p = broadcast(1.9875691500e-4f);
+  p = p * r + 1.3981999507e-3f;
+  p = p * r + 8.3334519073e-3f;
+  p = p * r + 4.1665795894e-2f;
+  p = p * r + 1.6666665459e-1f;
+  p = p * r + 5.0000001201e-1f;
+  const V y = p * r * r + r + 1.0f;
+  const M bits = (n + 127) << 23;  // 2^n as float bits, n ∈ [−126, 0]
+  V scale;
+  std::memcpy(&scale, &bits, sizeof scale);
+  return y * scale;
+}
+inline Vec<double> exp_nonpositive(const Vec<double>& x) {
+  Vec<double> y;
+  for (int i = 0; i < Pack<double>::kLanes; ++i) y[i] = std::exp(x[i]);
+  return y;
+}
+
+// What every pixel of one row shares for one splat. With h_v = hv0 + dy M_w fixed along the row,
+// p̃(dx) = (hu0 + dx M_w) × h_v = a + dx b with a = hu0 × h_v, b = M_w × h_v.
+template <typename S>
+struct RowSetup {
+  S a[3], b[3];  // p̃ = a + dx b
+  S hv[3];       // h_v of this row
+  S dy;          // row centre − splat centre
+  S rho2_dy;     // 2 dy²
+};
+
+template <typename S>
+inline RowSetup<S> make_row_setup(const ProjectedSplat<S>& s, S py) {
+  RowSetup<S> r;
+  r.dy = py - s.centre[1];
+  for (int k = 0; k < 3; ++k) r.hv[k] = s.hv0[k] + r.dy * s.mw[k];
+  const S* hu = s.hu0;
+  const S* hv = r.hv;
+  const S* mw = s.mw;
+  r.a[0] = hu[1] * hv[2] - hu[2] * hv[1];
+  r.a[1] = hu[2] * hv[0] - hu[0] * hv[2];
+  r.a[2] = hu[0] * hv[1] - hu[1] * hv[0];
+  r.b[0] = mw[1] * hv[2] - mw[2] * hv[1];
+  r.b[1] = mw[2] * hv[0] - mw[0] * hv[2];
+  r.b[2] = mw[0] * hv[1] - mw[1] * hv[0];
+  r.rho2_dy = S(kFilterInvSq) * r.dy * r.dy;
+  return r;
+}
+
+// Horizontal offsets from the splat centre of the pixel columns col0 .. col0 + lanes − 1 (one
+// expression everywhere, so the forward and the backward see bit-identical values).
+template <typename S>
+inline Vec<S> column_offsets(const ProjectedSplat<S>& s, int col0) {
+  return (lane_index<S>() + (S(col0) + S(0.5))) - s.centre[0];
+}
+
+// One ray–splat evaluation per lane. alpha = 0 means "skipped there": ray parallel to the splat
+// (p̃₃ = 0), outside the 3σ footprint (ρ > 9), or α < 1/255.
+template <typename S>
+struct LanePack {
+  Vec<S> alpha;     // min(0.99, o G), or 0 when skipped
+  Vec<S> z;         // depth of this contribution
+  Vec<S> G;         // Gaussian value after the low-pass min
+  Vec<S> u, v;      // splat-space intersection
+  Vec<S> inv;       // 1 / p̃₃
+  Mask<S> lowpass;  // the screen-space filter won the min
+  Mask<S> clamped;  // the 0.99 clamp was active
+};
+
+template <typename S>
+inline LanePack<S> eval_lanes(const ProjectedSplat<S>& s, const RowSetup<S>& row,
+                              const Vec<S>& dx) {
+  using V = Vec<S>;
+  using M = Mask<S>;
+  const V p0 = row.a[0] + dx * row.b[0];
+  const V p1 = row.a[1] + dx * row.b[1];
+  const V p2 = row.a[2] + dx * row.b[2];
+  const M crosses = p2 != S(0);
+  const V one = broadcast(S(1));
+  LanePack<S> e;
+  e.inv = one / (crosses ? p2 : one);
+  e.u = p0 * e.inv;
+  e.v = p1 * e.inv;
+  const V rho3 = e.u * e.u + e.v * e.v;
+  const V rho2 = S(kFilterInvSq) * dx * dx + row.rho2_dy;
+  e.lowpass = ~(rho3 <= rho2);
+  const V rho = e.lowpass ? rho2 : rho3;
+  const V cap = broadcast(S(2 * kCutoffSq));  // anything beyond the cutoff is skipped anyway
+  e.G = exp_nonpositive(S(-0.5) * (rho < cap ? rho : cap));
+  const V a = s.opacity * e.G;
+  e.clamped = a > S(kMaxAlpha);
+  const V alpha = e.clamped ? broadcast(S(kMaxAlpha)) : a;
+  const M used = crosses & (rho <= S(kCutoffSq)) & ~(alpha < S(kMinAlpha));
+  e.alpha = used ? alpha : V{};
+  e.z = e.lowpass ? broadcast(s.mw[2]) : s.mw[0] * e.u + s.mw[1] * e.v + s.mw[2];
+  return e;
+}
+
+// The geometric part of one contribution's VJP per lane, given ∂L/∂G (0 where the clamp was
+// active) and ∂L/∂z; adds Slot::kHu .. Slot::kCentre + 1 (11 values) into acc (planes of
+// `stride`), zero where !used.
+template <typename S>
+inline void accumulate_geometry_vjp(const ProjectedSplat<S>& s, const RowSetup<S>& row,
+                                    const Vec<S>& dx, const LanePack<S>& e, const Mask<S>& used,
+                                    const Vec<S>& dL_dG, const Vec<S>& dL_dz, S* acc, int stride) {
+  using V = Vec<S>;
+  using M = Mask<S>;
+  // Intersection branch: ρ₃ = u² + v², z = M_w·(u, v, 1).
+  const V du = -e.G * e.u * dL_dG + dL_dz * s.mw[0];
+  const V dv = -e.G * e.v * dL_dG + dL_dz * s.mw[1];
+  const V dp0 = du * e.inv, dp1 = dv * e.inv, dp2 = -(du * e.u + dv * e.v) * e.inv;
+  const S* hv = row.hv;
+  const V hu0 = s.hu0[0] + dx * s.mw[0], hu1 = s.hu0[1] + dx * s.mw[1],
+          hu2 = s.hu0[2] + dx * s.mw[2];
+  // ∂h_u = h_v × ∂p̃, ∂h_v = ∂p̃ × h_u.
+  const V dhu[3] = {hv[1] * dp2 - hv[2] * dp1, hv[2] * dp0 - hv[0] * dp2,
+                    hv[0] * dp1 - hv[1] * dp0};
+  const V dhv[3] = {dp1 * hu2 - dp2 * hu1, dp2 * hu0 - dp0 * hu2, dp0 * hu1 - dp1 * hu0};
+  const V dmw[3] = {dx * dhu[0] + row.dy * dhv[0] + dL_dz * e.u,
+                    dx * dhu[1] + row.dy * dhv[1] + dL_dz * e.v,
+                    dx * dhu[2] + row.dy * dhv[2] + dL_dz};
+  // Low-pass branch: ρ₂ = 2‖x − c‖², ∂L/∂c = 2 G ∂L/∂G (x − c); z = M_w[2].
+  const V k = S(2) * e.G * dL_dG;
+  const M isect = used & ~e.lowpass;
+  const M filt = used & e.lowpass;
+  const V zero{};
+  auto add = [&](int plane, const V& value) {
+    S* p = acc + plane * stride;
+    store(p, load(p) + value);
+  };
+  for (int j = 0; j < 3; ++j) {
+    add(Slot::kHu + j, isect ? dhu[j] : zero);
+    add(Slot::kHv + j, isect ? dhv[j] : zero);
+  }
+  add(Slot::kMw + 0, isect ? dmw[0] : zero);
+  add(Slot::kMw + 1, isect ? dmw[1] : zero);
+  add(Slot::kMw + 2, isect ? dmw[2] : (filt ? dL_dz : zero));
+  add(Slot::kCentre + 0, filt ? k * dx : zero);
+  add(Slot::kCentre + 1, filt ? k * row.dy : zero);
+}
+
+}  // namespace dama::render::cpu
