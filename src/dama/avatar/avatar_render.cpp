@@ -1,0 +1,57 @@
+#include "dama/avatar/avatar_render.h"
+
+#include <ATen/ATen.h>
+
+#include "dama/core/labels.h"
+#include "dama/io/splat_ply.h"
+
+namespace dama::avatar {
+
+AvatarRender render_avatar(const LayeredAvatar& avatar, const model::AnchorSurface& surface,
+                           const geometry::Camera& camera, const std::vector<int>& layers,
+                           const std::array<float, 3>& background) {
+  at::NoGradGuard no_grad;
+  const AvatarSplats s = avatar_splats(avatar, surface, layers);
+  AvatarRender out;
+  const auto bg = at::tensor(std::vector<float>(background.begin(), background.end()));
+  if (!s.colors.defined()) {
+    out.rgb = bg.view({1, 1, 3}).expand({camera.height, camera.width, 3}).clone();
+    out.alpha = at::zeros({camera.height, camera.width, 1});
+    out.labels = at::zeros({camera.height, camera.width}, at::kByte);
+    return out;
+  }
+  // Channels: RGB, then one indicator per label 1..6.
+  constexpr int kClasses = kNumLabels - 1;
+  std::vector<std::int64_t> label_of_layer;
+  for (const auto& l : avatar.layers) label_of_layer.push_back(l.label - 1);
+  const auto labels = at::tensor(label_of_layer, at::kLong).index_select(0, s.layer_of);
+  const auto features = at::cat({s.colors, at::one_hot(labels, kClasses).to(at::kFloat)}, 1);
+  render::RasterSettings rs;
+  rs.background = at::cat({bg, at::zeros({kClasses})});
+  const auto r = render::rasterize(
+      {s.geometry.means, s.geometry.quats, s.geometry.scales, s.geometry.opacities, features},
+      camera, rs);
+  out.rgb = r.features.slice(2, 0, 3).clamp(0, 1).contiguous();
+  out.alpha = r.alpha;
+  const auto weights = r.features.slice(2, 3);
+  out.labels = at::where(r.alpha.squeeze(2) > 0.5, weights.argmax(2) + 1, at::zeros({}, at::kLong))
+                   .to(at::kByte);
+  return out;
+}
+
+void export_splats(const LayeredAvatar& avatar, const model::AnchorSurface& surface,
+                   const std::filesystem::path& dir) {
+  at::NoGradGuard no_grad;
+  auto cloud = [&](const std::vector<int>& layers) {
+    const AvatarSplats s = avatar_splats(avatar, surface, layers);
+    return io::SplatCloud{s.geometry.means, s.geometry.quats, s.geometry.scales,
+                          s.geometry.opacities, s.colors.clamp(0, 1)};
+  };
+  for (int i = 0; i < static_cast<int>(avatar.layers.size()); ++i) {
+    if (avatar.layers[i].gaussians.size() == 0) continue;
+    io::write_splat_ply(dir / (avatar.layers[i].name + ".ply"), cloud({i}));
+  }
+  if (avatar.num_gaussians() > 0) io::write_splat_ply(dir / "full.ply", cloud({}));
+}
+
+}  // namespace dama::avatar

@@ -1,0 +1,65 @@
+#pragma once
+// A layered avatar: garment and body layers of anchored Gaussians on one body, in stacking
+// order from the body outwards, and its avatar directory (DESIGN.md §4):
+//   avatar.json   version, layers (name, label, order, file, mean_param), body reference, config
+//   layers/<name>.npz   face_id, bary_logits, offset_raw, offset_base, rot_rel, log_scale,
+//                       opacity (activated, (0,1)), color (RGB), [local_xyz for `free`]
+//   body.npz      the body parameters the avatar was reconstructed in
+#include <filesystem>
+#include <string>
+#include <vector>
+
+#include "dama/body/body_params.h"
+#include "dama/core/json.h"
+#include "dama/model/anchored.h"
+#include "dama/model/body_rig.h"
+
+namespace dama::avatar {
+
+struct Layer {
+  std::string name;                    // unique within the avatar: "upper", "upper_2", ...
+  int label = 0;                       // core/labels.h id
+  model::AnchoredGaussians gaussians;  // features: (N,3) RGB
+};
+
+struct BodyReference {
+  std::string model = "builtin";  // "builtin" | "smplx"
+  std::string model_path;         // SMPL-X file or folder
+  std::string gender = "neutral";
+  std::int64_t builtin_faces = 30000;
+  int subdivide = 0;
+  body::BodyParams params;
+};
+
+struct LayeredAvatar {
+  std::vector<Layer> layers;  // stacking order, body outwards
+  BodyReference body;
+  Json config = Json::object();
+
+  int find(const std::string& name) const;  // −1 when absent
+  std::int64_t num_gaussians() const;
+};
+
+constexpr int kAvatarVersion = 1;
+
+void save_avatar(const std::filesystem::path& dir, const LayeredAvatar& avatar);
+LayeredAvatar load_avatar(const std::filesystem::path& dir);
+
+// The body model named by the reference (built-in body, or SMPL-X from model_path).
+body::BodyModel load_body_model(const BodyReference& body, const std::string& source);
+model::BodyRig make_rig(const BodyReference& body, const std::string& source);
+
+// Sets each layer's offset_base so that, on every face, it starts on top of the largest total
+// offset of the layers below it (REFERENCE.md §C "Stacking"), in the avatar's current order.
+void restack(LayeredAvatar& avatar, const model::AnchorSurface& surface);
+
+// Every layer's world splats concatenated in stacking order; layer_of: (N) int64 layer index.
+struct AvatarSplats {
+  model::GaussianGeometry geometry;
+  at::Tensor colors;    // (N,3)
+  at::Tensor layer_of;  // (N) int64
+};
+AvatarSplats avatar_splats(const LayeredAvatar& avatar, const model::AnchorSurface& surface,
+                           const std::vector<int>& layers = {});  // empty: all layers
+
+}  // namespace dama::avatar

@@ -1,0 +1,156 @@
+#include "dama/model/anchored.h"
+
+#include <ATen/ATen.h>
+
+#include "dama/core/error.h"
+#include "dama/geometry/rotation.h"
+
+namespace dama::model {
+
+MeanParam mean_param_from_string(const std::string& name) {
+  if (name == "positive") return MeanParam::kPositive;
+  if (name == "signed") return MeanParam::kSigned;
+  if (name == "free") return MeanParam::kFree;
+  throw Error("--mean-param",
+              "unknown mean parameterisation '" + name + "' (positive, signed, free)");
+}
+
+std::string to_string(MeanParam param) {
+  switch (param) {
+    case MeanParam::kPositive:
+      return "positive";
+    case MeanParam::kSigned:
+      return "signed";
+    case MeanParam::kFree:
+      return "free";
+  }
+  return "?";
+}
+
+namespace {
+
+at::Tensor corner(const AnchoredGaussians& g, const AnchorSurface& s, const at::Tensor& per_vertex,
+                  int k) {
+  const auto vid = s.faces.index_select(0, g.face_id).select(1, k);
+  return per_vertex.index_select(0, vid);  // (N,3)
+}
+
+at::Tensor weighted_corners(const AnchoredGaussians& g, const AnchorSurface& s,
+                            const at::Tensor& per_vertex) {
+  const auto b = barycentrics(g);
+  return b.select(1, 0).unsqueeze(1) * corner(g, s, per_vertex, 0) +
+         b.select(1, 1).unsqueeze(1) * corner(g, s, per_vertex, 1) +
+         b.select(1, 2).unsqueeze(1) * corner(g, s, per_vertex, 2);
+}
+
+at::Tensor base_offset(const AnchoredGaussians& g) {
+  return g.offset_base.defined() ? g.offset_base : at::zeros_like(g.offset_raw);
+}
+
+}  // namespace
+
+at::Tensor barycentrics(const AnchoredGaussians& g) {
+  return at::softmax(g.bary_logits, 1);
+}
+
+at::Tensor offsets(const AnchoredGaussians& g, const AnchorSurface& s) {
+  switch (g.mean_param) {
+    case MeanParam::kPositive:
+      return s.delta_min.index_select(0, g.face_id) + at::softplus(g.offset_raw) + base_offset(g);
+    case MeanParam::kSigned:
+      return g.offset_raw + base_offset(g);
+    case MeanParam::kFree: {
+      // Height of the free mean above its face's plane.
+      const auto n = geometry::quat_rotate(s.face_quats.index_select(0, g.face_id),
+                                           at::tensor({0.f, 0.f, 1.f}, g.local_xyz.options()));
+      return ((means(g, s) - surface_points(g, s)) * n).sum(1);
+    }
+  }
+  return {};
+}
+
+at::Tensor surface_points(const AnchoredGaussians& g, const AnchorSurface& s) {
+  return weighted_corners(g, s, s.vertices);
+}
+
+at::Tensor interpolated_normals(const AnchoredGaussians& g, const AnchorSurface& s) {
+  const auto n = weighted_corners(g, s, s.vertex_normals);
+  return n / n.norm(2, 1, true).clamp_min(1e-12);
+}
+
+at::Tensor means(const AnchoredGaussians& g, const AnchorSurface& s) {
+  if (g.mean_param == MeanParam::kFree) {
+    require(g.local_xyz.defined(), "AnchoredGaussians", "free parameterisation needs local_xyz");
+    const auto q = s.face_quats.index_select(0, g.face_id);
+    return s.face_centres.index_select(0, g.face_id) + geometry::quat_rotate(q, g.local_xyz);
+  }
+  return surface_points(g, s) + offsets(g, s).unsqueeze(1) * interpolated_normals(g, s);
+}
+
+at::Tensor rotations(const AnchoredGaussians& g, const AnchorSurface& s) {
+  return geometry::quat_multiply(s.face_quats.index_select(0, g.face_id),
+                                 geometry::quat_normalize(g.rot_rel));
+}
+
+GaussianGeometry to_world(const AnchoredGaussians& g, const AnchorSurface& s) {
+  return {means(g, s), rotations(g, s), at::exp(g.log_scale), at::sigmoid(g.opacity_logit)};
+}
+
+at::Tensor copy_barycentrics(int copies) {
+  require(copies >= 1, "copies_per_face", "must be at least 1");
+  if (copies == 1) return at::full({1, 3}, 1.0f / 3.0f);
+  // Points of a rank-1 lattice (golden-ratio sequence) folded into the triangle and pulled
+  // towards the centroid, so no copy sits on an edge and no two copies coincide.
+  std::vector<float> b;
+  const double phi = 0.6180339887498949;
+  for (int k = 0; k < copies; ++k) {
+    double u = (k + 0.5) / copies, v = std::fmod(0.5 + k * phi, 1.0);
+    if (u + v > 1) {
+      u = 1 - u;
+      v = 1 - v;
+    }
+    const double w = 1 - u - v;
+    const double shrink = 0.8;
+    b.push_back(static_cast<float>(shrink * u + (1 - shrink) / 3));
+    b.push_back(static_cast<float>(shrink * v + (1 - shrink) / 3));
+    b.push_back(static_cast<float>(shrink * w + (1 - shrink) / 3));
+  }
+  return at::tensor(b).view({copies, 3});
+}
+
+AnchoredGaussians init_on_faces(const at::Tensor& face_ids, const AnchorSurface& s,
+                                const at::Tensor& half_extents, const InitOptions& o) {
+  const std::int64_t m = face_ids.size(0), c = o.copies_per_face, n = m * c;
+  const auto opts = s.vertices.options();
+  AnchoredGaussians g;
+  g.mean_param = MeanParam::kPositive;
+  g.face_id = face_ids.to(at::kLong).repeat_interleave(c);
+  g.bary_logits = at::log(copy_barycentrics(static_cast<int>(c))).repeat({m, 1}).to(opts);
+  g.offset_raw = at::full({n}, o.initial_offset_raw, opts);
+  g.offset_base = at::zeros({n}, opts);
+  g.rot_rel = at::zeros({n, 4}, opts);
+  g.rot_rel.select(1, 0).fill_(1.0f);
+  g.log_scale = at::log((half_extents.index_select(0, g.face_id) * o.scale_factor).clamp_min(1e-6));
+  g.opacity_logit = at::full({n}, std::log(o.opacity / (1 - o.opacity)), opts);
+  g.features = at::full({n, o.feature_channels}, o.feature_value, opts);
+  return o.mean_param == MeanParam::kPositive ? g : convert_mean_param(g, s, o.mean_param);
+}
+
+AnchoredGaussians convert_mean_param(const AnchoredGaussians& g, const AnchorSurface& s,
+                                     MeanParam target) {
+  require(g.mean_param != MeanParam::kFree || target == MeanParam::kFree, "convert_mean_param",
+          "a free parameterisation cannot be turned back into an anchored one");
+  AnchoredGaussians out = g;
+  out.mean_param = target;
+  at::NoGradGuard no_grad;
+  if (target == MeanParam::kSigned) {
+    out.offset_raw = offsets(g, s) - base_offset(g);
+  } else if (target == MeanParam::kFree) {
+    const auto q = s.face_quats.index_select(0, g.face_id);
+    out.local_xyz = geometry::quat_rotate(geometry::quat_conjugate(q),
+                                          means(g, s) - s.face_centres.index_select(0, g.face_id));
+  }
+  return out;
+}
+
+}  // namespace dama::model

@@ -1,0 +1,79 @@
+#include "dama/recon/config.h"
+
+namespace dama::recon {
+
+NLOHMANN_DEFINE_TYPE_NON_INTRUSIVE_WITH_DEFAULT(Stage1Config, iterations, label_smoothness_from,
+                                                lambda_color, lambda_scale, lambda_normal,
+                                                lambda_label, neighbours, lr_position, lr_logits,
+                                                lr_scale, lr_rotation)
+NLOHMANN_DEFINE_TYPE_NON_INTRUSIVE_WITH_DEFAULT(Stage2Config, enabled, area_threshold)
+NLOHMANN_DEFINE_TYPE_NON_INTRUSIVE_WITH_DEFAULT(Stage3Config, iterations_per_layer,
+                                                joint_iterations, copies_garment, copies_skin,
+                                                lambda_color, lambda_mask, lambda_aniso,
+                                                lambda_thin, thin_scale, lambda_normal,
+                                                lambda_distance, lambda_rotation, lr_position,
+                                                lr_color, lr_scale, lr_rotation, lr_opacity)
+NLOHMANN_DEFINE_TYPE_NON_INTRUSIVE_WITH_DEFAULT(ReconConfig, preset, seed, resolution, subdivide,
+                                                mean_param, checkpoint_every, stage1, stage2,
+                                                stage3)
+
+namespace {
+
+// Every key of `given` must exist in `known` (recursively for objects).
+void check_known_keys(const Json& given, const Json& known, const std::string& source,
+                      const std::string& path) {
+  if (!given.is_object()) return;
+  for (const auto& [key, value] : given.items()) {
+    const std::string where = path.empty() ? key : path + "." + key;
+    if (!known.contains(key)) throw Error(source, "unknown configuration key '" + where + "'");
+    if (value.is_object()) check_known_keys(value, known.at(key), source, where);
+  }
+}
+
+}  // namespace
+
+ReconConfig preset_config(const std::string& name) {
+  ReconConfig c;
+  c.preset = name;
+  if (name == "paper") return c;
+  if (name == "fast") {
+    c.resolution = 256;
+    c.subdivide = 0;
+    c.checkpoint_every = 200;
+    c.stage1.iterations = 600;
+    c.stage3.iterations_per_layer = 300;
+    c.stage3.joint_iterations = 200;
+    c.stage3.copies_garment = 3;
+    return c;
+  }
+  if (name == "test") {
+    c.resolution = 96;
+    c.subdivide = 0;
+    c.checkpoint_every = 50;
+    c.stage1.iterations = 120;
+    c.stage3.iterations_per_layer = 40;
+    c.stage3.joint_iterations = 30;
+    c.stage3.copies_garment = 2;
+    return c;
+  }
+  throw Error("--preset", "unknown preset '" + name + "' (paper, fast, test)");
+}
+
+ReconConfig config_from_json(const Json& j, ReconConfig base, const std::string& source) {
+  require(j.is_object(), source, "configuration must be a JSON object");
+  const Json known = base;
+  check_known_keys(j, known, source, "");
+  Json merged = known;
+  merged.merge_patch(j);
+  try {
+    return merged.get<ReconConfig>();
+  } catch (const nlohmann::json::exception& e) {
+    throw Error(source, std::string("invalid configuration value: ") + e.what());
+  }
+}
+
+Json config_to_json(const ReconConfig& config) {
+  return config;
+}
+
+}  // namespace dama::recon

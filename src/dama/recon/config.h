@@ -1,0 +1,72 @@
+#pragma once
+// Every hyper-parameter of the reconstruction, in one JSON-serialisable struct. Defaults are the
+// paper's (supplementary §A and the authors' code, REFERENCE.md §C, §G); presets scale the work.
+#include <cstdint>
+#include <string>
+
+#include "dama/core/json.h"
+
+namespace dama::recon {
+
+struct Stage1Config {  // label lifting
+  int iterations = 10000;
+  double label_smoothness_from = 0.5;  // L_ℓ switched on at this fraction of the iterations
+  double lambda_color = 1.0;           // L_c: rendered label probabilities vs one-hot masks (L1)
+  double lambda_scale = 10.0;          // L_s: scales stay near the body Gaussians'
+  double lambda_normal = 0.1;          // L_n: depth–normal consistency
+  double lambda_label = 0.1;           // L_ℓ: KL between neighbouring label distributions
+  int neighbours = 5;                  // nearest face centres for L_ℓ, computed once
+  double lr_position = 0.0016;         // × the camera rig radius, decayed to 1e-3 of it
+  double lr_logits = 0.0025;
+  double lr_scale = 0.005;
+  double lr_rotation = 0.001;
+};
+
+struct Stage2Config {  // topology-aware label refinement
+  bool enabled = true;
+  // Components with area below area_threshold · extent² are relabelled, extent being the largest
+  // side of the body's bounding box (the authors' τ = 0.001 for a unit-size subject).
+  double area_threshold = 0.001;
+};
+
+struct Stage3Config {  // per-layer geometry + appearance, then joint refinement of positions
+  int iterations_per_layer = 2000;
+  int joint_iterations = 2000;
+  int copies_garment = 8;  // Gaussians per face for shoes, upper, lower, outer
+  int copies_skin = 1;     // for skin and hair
+  double lambda_color = 1.0;
+  double lambda_mask = 10.0;
+  double lambda_aniso = 10.0;  // skin/hair: relu(max s / min s − 1)
+  double lambda_thin = 1e4;    // garments: |s − thin_scale| (authors' choice)
+  double thin_scale = 0.002;
+  double lambda_normal = 0.1;
+  double lambda_distance = 1.0;    // L_d: canonical distance of μ to its face centre
+  double lambda_rotation = 100.0;  // L_r: 1 − ⟨q, q_face⟩ in the canonical pose
+  double lr_position = 0.0016;
+  double lr_color = 0.0025;
+  double lr_scale = 0.005;
+  double lr_rotation = 0.001;
+  double lr_opacity = 0.05;
+};
+
+struct ReconConfig {
+  std::string preset = "paper";
+  std::uint64_t seed = 0;
+  int resolution = 0;                   // longest image side used for training; 0 = the data's own
+  int subdivide = 1;                    // midpoint subdivisions of the body before anchoring
+  std::string mean_param = "positive";  // positive | signed | free (Table 3 ablation)
+  int checkpoint_every = 500;           // iterations between checkpoints
+  Stage1Config stage1;
+  Stage2Config stage2;
+  Stage3Config stage3;
+};
+
+// "paper": the paper's counts at the data's resolution; "fast": CPU-friendly, 256²;
+// "test": seconds, for CI. Unknown names are a dama::Error naming --preset.
+ReconConfig preset_config(const std::string& name);
+
+// Overrides fields of `base` from a JSON object; unknown keys are errors naming `source`.
+ReconConfig config_from_json(const Json& j, ReconConfig base, const std::string& source);
+Json config_to_json(const ReconConfig& config);
+
+}  // namespace dama::recon

@@ -1,0 +1,166 @@
+#include "dama/recon/reconstruct.h"
+
+#include <ATen/ATen.h>
+
+#include <chrono>
+
+#include "dama/avatar/avatar_render.h"
+#include "dama/body/body_params.h"
+#include "dama/core/labels.h"
+#include "dama/core/log.h"
+#include "dama/io/image.h"
+#include "dama/recon/stages.h"
+
+namespace fs = std::filesystem;
+
+namespace dama::recon {
+namespace {
+
+class StageTimer {
+ public:
+  explicit StageTimer(double& seconds)
+      : seconds_(seconds), start_(std::chrono::steady_clock::now()) {}
+  ~StageTimer() {
+    seconds_ = std::chrono::duration<double>(std::chrono::steady_clock::now() - start_).count();
+  }
+
+ private:
+  double& seconds_;
+  std::chrono::steady_clock::time_point start_;
+};
+
+avatar::BodyReference body_reference(const io::Dataset& dataset, const ReconstructOptions& o) {
+  avatar::BodyReference ref;
+  ref.model = dataset.body.model;
+  ref.model_path = o.body_model_path.empty() ? dataset.body.model_path : o.body_model_path;
+  ref.subdivide = o.config.subdivide;
+  ref.params = body::read_body_params(dataset.body_params_path());
+  ref.params.validate(dataset.body_params_path().string());
+  ref.gender = ref.params.gender;
+  return ref;
+}
+
+body::BodyParams canonical_params(const body::BodyParams& p) {
+  body::BodyParams c;
+  c.betas = p.betas;
+  c.expression = p.expression;
+  c.gender = p.gender;
+  return c;
+}
+
+void prepare_output(const ReconstructOptions& o) {
+  const fs::path marker = o.out / "avatar.json";
+  require(
+      o.resume || !fs::exists(marker), marker.string(),
+      "an avatar already exists here; pass --resume to continue its run or choose another --out");
+  const fs::path cfg = o.out / "config.json";
+  const Json current = config_to_json(o.config);
+  if (o.resume && fs::exists(cfg)) {
+    require(read_json(cfg) == current, cfg.string(),
+            "--resume with a different configuration than the interrupted run");
+  }
+  write_json(cfg, current);
+}
+
+void write_outputs(const avatar::LayeredAvatar& avatar, const StageContext& ctx,
+                   const fs::path& out) {
+  avatar::save_avatar(out, avatar);
+  avatar::export_splats(avatar, ctx.posed.surface, out / "export" / "posed");
+  avatar::export_splats(avatar, ctx.canonical.surface, out / "export" / "canonical");
+  for (std::size_t v = 0; v < ctx.data->test.size(); ++v) {
+    const auto& cam = ctx.data->test[v].camera;
+    io::write_png(out / "renders" / (cam.name + "_full.png"),
+                  avatar::render_avatar(avatar, ctx.posed.surface, cam).rgb);
+    for (int l = 0; l < static_cast<int>(avatar.layers.size()); ++l) {
+      io::write_png(out / "renders" / (cam.name + "_" + avatar.layers[l].name + ".png"),
+                    avatar::render_avatar(avatar, ctx.posed.surface, cam, {l}).rgb);
+    }
+  }
+}
+
+}  // namespace
+
+double lifted_label_miou(const StageContext& ctx, const LiftedLabels& lifted) {
+  // Render the per-face labels as one-hot features and compare the argmax with the masks.
+  at::NoGradGuard no_grad;
+  constexpr int kClasses = kNumLabels - 1;
+  const auto geometry = model::to_world(lifted.gaussians, ctx.posed.surface);
+  const auto features = at::one_hot(lifted.face_labels - 1, kClasses).to(at::kFloat);
+  at::Tensor inter = at::zeros({kNumLabels}, at::kDouble),
+             uni = at::zeros({kNumLabels}, at::kDouble);
+  for (const auto& view : ctx.data->train) {
+    const auto r = render::rasterize(
+        {geometry.means, geometry.quats, geometry.scales, geometry.opacities, features},
+        view.camera);
+    const auto pred =
+        at::where(r.alpha.squeeze(2) > 0.5, r.features.argmax(2) + 1, at::zeros({}, at::kLong));
+    for (int l = 0; l < kNumLabels; ++l) {
+      const auto p = pred == l, t = view.mask == l;
+      inter[l] += (p & t).sum().item<double>();
+      uni[l] += (p | t).sum().item<double>();
+    }
+  }
+  double sum = 0;
+  int count = 0;
+  for (int l = 1; l < kNumLabels; ++l) {
+    if (uni[l].item<double>() > 0) {
+      sum += inter[l].item<double>() / uni[l].item<double>();
+      ++count;
+    }
+  }
+  return count ? sum / count : 0;
+}
+
+ReconstructSummary reconstruct(const ReconstructOptions& o) {
+  ReconstructSummary summary;
+  const io::Dataset dataset = io::read_dataset(o.data);
+  prepare_output(o);
+  const TrainingData data = load_training_data(dataset, o.config.resolution);
+  const avatar::BodyReference ref = body_reference(dataset, o);
+  const model::BodyRig rig = avatar::make_rig(ref, (o.data / "scene.json").string());
+  const Checkpointer checkpoints(o.out / "checkpoints", o.resume);
+  StageContext ctx;
+  ctx.data = &data;
+  ctx.rig = &rig;
+  ctx.posed = model::pose_rig(rig, ref.params);
+  ctx.canonical = model::pose_rig(rig, canonical_params(ref.params));
+  ctx.seed = o.config.seed;
+  ctx.checkpoints = &checkpoints;
+  ctx.checkpoint_every = std::max(1, o.config.checkpoint_every);
+  log_info("reconstruct: ", data.train.size(), " training / ", data.test.size(), " test views at ",
+           data.train.front().camera.width, "x", data.train.front().camera.height, ", ",
+           rig.fine.num_faces(), " anchor faces, preset ", o.config.preset,
+           ", mean parameterisation ", o.config.mean_param);
+
+  LiftedLabels lifted;
+  {
+    StageTimer t(summary.stage_seconds["stage1"]);
+    lifted = lift_labels(ctx, o.config.stage1, o.config.mean_param);
+  }
+  summary.stage1_train_miou = lifted_label_miou(ctx, lifted);
+  log_info("stage 1: training-view label mIoU ", summary.stage1_train_miou);
+  {
+    StageTimer t(summary.stage_seconds["stage2"]);
+    summary.stage2_relabelled_faces = refine_face_labels(ctx, o.config.stage2, lifted);
+  }
+  avatar::LayeredAvatar avatar;
+  {
+    StageTimer t(summary.stage_seconds["stage3"]);
+    avatar = fit_layers(ctx, o.config.stage3, lifted);
+  }
+  avatar.body = ref;
+  avatar.config = config_to_json(o.config);
+  summary.gaussians = avatar.num_gaussians();
+  {
+    StageTimer t(summary.stage_seconds["outputs"]);
+    write_outputs(avatar, ctx, o.out);
+  }
+  Json j = {{"stage_seconds", summary.stage_seconds},
+            {"stage1_train_miou", summary.stage1_train_miou},
+            {"stage2_relabelled_faces", summary.stage2_relabelled_faces},
+            {"gaussians", summary.gaussians}};
+  write_json(o.out / "summary.json", j);
+  return summary;
+}
+
+}  // namespace dama::recon

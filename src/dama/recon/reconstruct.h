@@ -1,0 +1,30 @@
+#pragma once
+// dama reconstruct: dataset directory → layered avatar directory, stages 1–3 with checkpoints.
+#include <filesystem>
+#include <map>
+#include <string>
+
+#include "dama/recon/config.h"
+
+namespace dama::recon {
+
+struct ReconstructOptions {
+  std::filesystem::path data;
+  std::filesystem::path out;
+  ReconConfig config;
+  std::string body_model_path;  // overrides scene.json's body.model_path when set
+  bool resume = false;          // continue a killed run in `out` (checkpoints/)
+};
+
+struct ReconstructSummary {
+  std::map<std::string, double> stage_seconds;  // stage1, stage2, stage3, outputs
+  double stage1_train_miou = 0;                 // lifted labels vs training masks
+  std::int64_t stage2_relabelled_faces = 0;
+  std::int64_t gaussians = 0;
+};
+
+// Writes into options.out: avatar.json, layers/, body.npz, config.json, export/{posed,canonical}/,
+// renders/ (test views per layer and composite), summary.json, checkpoints/.
+ReconstructSummary reconstruct(const ReconstructOptions& options);
+
+}  // namespace dama::recon

@@ -1,0 +1,99 @@
+// Stage 1: lifting 2D label masks onto one anchored Gaussian per anchor face.
+#include <ATen/ATen.h>
+
+#include "dama/core/labels.h"
+#include "dama/core/log.h"
+#include "dama/core/progress.h"
+#include "dama/geometry/knn.h"
+#include "dama/losses/anchored_losses.h"
+#include "dama/recon/stage_common.h"
+#include "dama/recon/stages.h"
+
+namespace dama::recon {
+namespace {
+
+constexpr int kClasses = kNumLabels - 1;  // labels 1..6; background is "no Gaussian"
+
+// (H,W) int64 label ids → (H,W,6) one-hot over labels 1..6 (background all zeros).
+at::Tensor one_hot_labels(const at::Tensor& mask) {
+  return at::one_hot(mask, kNumLabels).slice(2, 1).to(at::kFloat);
+}
+
+// k nearest anchor-face centres of each face (itself excluded): (F,k) int64.
+at::Tensor face_neighbours(const at::Tensor& centres, int k) {
+  const geometry::PointIndex index(centres);
+  return index.knn(centres, k + 1).first.slice(1, 1).contiguous();
+}
+
+}  // namespace
+
+LiftedLabels lift_labels(const StageContext& ctx, const Stage1Config& cfg,
+                         const std::string& mean_param) {
+  const auto& surface = ctx.posed.surface;
+  const std::int64_t nf = surface.faces.size(0);
+  const auto all_faces = at::arange(nf, at::kLong);
+  model::InitOptions init;
+  init.feature_channels = kClasses;
+  init.feature_value = -5.f;
+  LiftedLabels out;
+  auto& seg = out.gaussians;
+  seg = model::init_on_faces(all_faces, surface, ctx.posed.face_half_extents, init);
+  seg.features.select(1, kSkin - 1).fill_(5.f);
+  seg = model::convert_mean_param(seg, surface, model::mean_param_from_string(mean_param));
+  const model::GaussianGeometry body = model::to_world(
+      model::init_on_faces(all_faces, surface, ctx.posed.face_half_extents, init), surface);
+  const auto neighbours = face_neighbours(surface.face_centres, cfg.neighbours);
+
+  const double pos_lr = cfg.lr_position * ctx.data->rig_radius;
+  std::vector<ParamGroup> groups;
+  if (seg.mean_param == model::MeanParam::kFree) {
+    groups.push_back({"local_xyz", &seg.local_xyz, pos_lr, true});
+  } else {
+    groups.push_back({"bary_logits", &seg.bary_logits, pos_lr, true});
+    groups.push_back({"offset_raw", &seg.offset_raw, pos_lr, true});
+  }
+  groups.push_back({"rot_rel", &seg.rot_rel, cfg.lr_rotation});
+  groups.push_back({"log_scale", &seg.log_scale, cfg.lr_scale});
+  groups.push_back({"logits", &seg.features, cfg.lr_logits});
+  std::vector<std::pair<std::string, at::Tensor*>> finished;
+  for (const auto& g : groups) finished.emplace_back(g.name, g.tensor);
+
+  if (!ctx.checkpoints->restore_finished("stage1", finished)) {
+    StageOptimizer opt(groups, cfg.iterations);
+    const int start = ctx.checkpoints->restore("stage1", opt);
+    const int smooth_from = static_cast<int>(cfg.label_smoothness_from * cfg.iterations);
+    ProgressBar bar("stage 1: label lifting", cfg.iterations);
+    for (int it = start; it < cfg.iterations; ++it) {
+      Rng rng = iteration_rng(ctx.seed, 1, it);
+      const View& view =
+          ctx.data->train[rng.integer(0, static_cast<std::int64_t>(ctx.data->train.size()) - 1)];
+      const auto body_labels = random_vector(rng, kClasses);
+      const auto r =
+          render::rasterize(make_splats({model::to_world(seg, surface), body},
+                                        {at::softmax(seg.features, 1),
+                                         body_labels.view({1, kClasses}).expand({nf, kClasses})}),
+                            view.camera);
+      const auto l_c = (r.features - one_hot_labels(view.mask)).abs().mean();
+      const auto l_s = losses::scale_prior(seg.log_scale, ctx.posed.face_half_extents);
+      const auto l_n = depth_normal_loss(r, view.camera);
+      auto loss = cfg.lambda_color * l_c + cfg.lambda_scale * l_s + cfg.lambda_normal * l_n;
+      if (it >= smooth_from)
+        loss = loss + cfg.lambda_label * losses::label_smoothness(seg.features, neighbours);
+      opt.zero_grad();
+      loss.backward();
+      opt.step(it);
+      out.final_loss = loss.item<double>();
+      bar.update(it + 1, {{"loss", out.final_loss}, {"L_c", l_c.item<double>()}});
+      if ((it + 1) % ctx.checkpoint_every == 0 && it + 1 < cfg.iterations)
+        ctx.checkpoints->save("stage1", it + 1, opt);
+    }
+    bar.finish();
+    for (const auto& g : groups) g.tensor->requires_grad_(false);
+    ctx.checkpoints->save_finished("stage1", finished);
+  }
+  for (const auto& g : groups) g.tensor->requires_grad_(false);
+  out.face_labels = seg.features.detach().argmax(1) + 1;
+  return out;
+}
+
+}  // namespace dama::recon

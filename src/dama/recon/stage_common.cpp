@@ -1,0 +1,31 @@
+#include "dama/recon/stage_common.h"
+
+#include <ATen/ATen.h>
+
+#include <vector>
+
+namespace dama::recon {
+
+Rng iteration_rng(std::uint64_t seed, int stage, int it) {
+  return Rng(seed).derive(static_cast<std::uint64_t>(stage) << 32 | static_cast<std::uint32_t>(it));
+}
+
+render::Splats make_splats(const std::vector<model::GaussianGeometry>& parts,
+                           const std::vector<at::Tensor>& features) {
+  std::vector<at::Tensor> m, q, s, o;
+  for (const auto& p : parts) {
+    m.push_back(p.means);
+    q.push_back(p.quats);
+    s.push_back(p.scales);
+    o.push_back(p.opacities);
+  }
+  return {at::cat(m), at::cat(q), at::cat(s), at::cat(o), at::cat(features)};
+}
+
+at::Tensor random_vector(Rng& rng, int n) {
+  std::vector<float> v(n);
+  for (auto& x : v) x = static_cast<float>(rng.uniform());
+  return at::tensor(v);
+}
+
+}  // namespace dama::recon

@@ -1,0 +1,51 @@
+#pragma once
+// The three stages of DAMA reconstruction (paper §3.1–3.3).
+#include <ATen/core/Tensor.h>
+
+#include <string>
+#include <vector>
+
+#include "dama/avatar/layered_avatar.h"
+#include "dama/model/body_rig.h"
+#include "dama/recon/config.h"
+#include "dama/recon/optimisation.h"
+#include "dama/recon/training_data.h"
+
+namespace dama::recon {
+
+// Everything a stage needs to know about the body: the rig posed as in the data, and the same
+// body in its canonical pose (for the canonical-space losses L_d and L_r).
+struct StageContext {
+  const TrainingData* data = nullptr;
+  const model::BodyRig* rig = nullptr;
+  model::PosedRig posed;
+  model::PosedRig canonical;
+  std::uint64_t seed = 0;
+  const Checkpointer* checkpoints = nullptr;
+  int checkpoint_every = 500;
+};
+
+// Stage 1: one anchored Gaussian per anchor face with K label logits (K = number of labels in
+// the label set, background excluded), lifted from the 2D masks.
+struct LiftedLabels {
+  model::AnchoredGaussians gaussians;  // features: (F, kNumLabels − 1) logits for labels 1..6
+  at::Tensor face_labels;              // (F) int64 argmax label id per anchor face
+  double final_loss = 0;
+};
+LiftedLabels lift_labels(const StageContext& ctx, const Stage1Config& config,
+                         const std::string& mean_param);
+
+// Stage 2 on the anchor mesh: (F) labels in → cleaned labels out (also written back into
+// `lifted.face_labels`). Returns the number of relabelled faces.
+std::int64_t refine_face_labels(const StageContext& ctx, const Stage2Config& config,
+                                LiftedLabels& lifted);
+
+// Stage 3: per-layer geometry + appearance, then a joint refinement of garment positions.
+// The layers come out in the default stacking order (core/labels.h), restacked.
+avatar::LayeredAvatar fit_layers(const StageContext& ctx, const Stage3Config& config,
+                                 const LiftedLabels& lifted);
+
+// Training-view mIoU of the lifted face labels (rendered label argmax vs masks), for diagnostics.
+double lifted_label_miou(const StageContext& ctx, const LiftedLabels& lifted);
+
+}  // namespace dama::recon
