@@ -1,0 +1,181 @@
+#include "dama/synth/synthesize.h"
+
+#include <ATen/ATen.h>
+
+#include <chrono>
+
+#include "dama/body/builtin.h"
+#include "dama/core/json.h"
+#include "dama/core/labels.h"
+#include "dama/core/log.h"
+#include "dama/core/progress.h"
+#include "dama/io/dataset.h"
+#include "dama/io/image.h"
+#include "dama/io/mesh_io.h"
+#include "dama/synth/scene.h"
+
+namespace fs = std::filesystem;
+
+namespace dama::synth {
+namespace {
+
+using Clock = std::chrono::steady_clock;
+double seconds_since(Clock::time_point t) {
+  return std::chrono::duration<double>(Clock::now() - t).count();
+}
+
+Json rgb_json(const Rgb& c) { return Json::array({c[0], c[1], c[2]}); }
+
+Json subject_json(const SubjectSpec& s) {
+  Json garments = Json::array();
+  for (const auto& g : s.garments) {
+    garments.push_back({{"kind", garment_kind_name(g.kind)},
+                        {"label", label_name(g.label())},
+                        {"pattern", pattern_name(g.pattern.kind)},
+                        {"color", g.color},
+                        {"base_rgb", rgb_json(g.pattern.base)},
+                        {"accent_rgb", rgb_json(g.pattern.accent)},
+                        {"offset_m", g.offset},
+                        {"looseness_m", g.looseness},
+                        {"wrinkle_m", g.wrinkle},
+                        {"length", g.length},
+                        {"hem_m", g.hem},
+                        {"open_front", g.open_front},
+                        {"description", g.describe()}});
+  }
+  return {{"id", s.id},
+          {"seed", s.seed},
+          {"summary", s.summary()},
+          {"shape", {{"height", s.height}, {"girth", s.girth}, {"shoulders", s.shoulders}, {"hips", s.hips}}},
+          {"pose_deg",
+           {{"arms_down", s.arm_down_deg},
+            {"elbows", s.elbow_bend_deg},
+            {"legs_apart", s.leg_spread_deg},
+            {"knees", s.knee_bend_deg},
+            {"yaw", s.yaw_deg}}},
+          {"skin_tone", s.skin_tone},
+          {"skin_rgb", rgb_json(s.skin)},
+          {"garments", garments}};
+}
+
+}  // namespace
+
+SynthReport synthesize(const SynthOptions& o, const fs::path& out) {
+  require(o.resolution >= 16 && o.resolution <= 8192, "--res", "resolution must be in 16..8192");
+  require(o.supersample >= 1 && o.supersample <= 8, "--supersample", "must be in 1..8");
+  require(o.samples >= 0, "--samples", "must not be negative");
+  SynthReport report;
+  const SubjectSpec subject = make_subject(o.subject, o.seed);
+  report.subject = subject.summary();
+  log_info("synth: subject ", subject.id, ": ", subject.summary());
+
+  // Body.
+  auto t = Clock::now();
+  body::BuiltinOptions builtin;
+  builtin.target_faces = o.body_faces;
+  const body::BodyModel model = body::make_builtin_body(builtin);
+  const body::BodyParams truth = subject_body_params(subject);
+  const body::BodyParams fitted = fitted_body_params(truth, model, o.fit_noise, o.seed ^ (0x5eedull + subject.id));
+  const BodySurface surface = body_surface(model, truth);
+  report.seconds_body = seconds_since(t);
+
+  // Garments.
+  t = Clock::now();
+  const DressedAvatar avatar = dress_body(surface, subject, o.dress);
+  report.seconds_dress = seconds_since(t);
+  report.repairs = avatar.repairs;
+  report.layering = avatar.check.summary();
+  report.body_faces = avatar.body_faces.size(0);
+  for (const auto& g : avatar.garments) report.garment_faces += g.mesh.num_faces();
+  log_info("synth: ", avatar.garments.size(), " garments, ", report.garment_faces, " faces, ",
+           avatar.repairs, " repair rounds; ", report.layering);
+
+  // Views.
+  t = Clock::now();
+  const AvatarMesh mesh = avatar_mesh(avatar);
+  RigOptions rig_options = o.rig;
+  rig_options.width = rig_options.height = o.resolution;
+  const Rig rig = make_rig(mesh.input.vertices, rig_options);
+  report.radius = rig.radius;
+  io::Dataset dataset;
+  dataset.root = out;
+  dataset.labels = label_names();
+  dataset.body.model = "builtin";
+  dataset.body.params = "body.npz";
+  std::vector<ViewImages> images;
+  std::vector<geometry::Camera> cameras;
+  {
+    ProgressBar bar("render", static_cast<long>(rig.views.size()));
+    for (std::size_t i = 0; i < rig.views.size(); ++i) {
+      const RigView& view = rig.views[i];
+      ViewImages img = render_view(mesh, view.camera, o.supersample);
+      io::DatasetView dv;
+      dv.camera = view.camera;
+      dv.split = view.split;
+      dv.image = "images/" + view.camera.name + ".png";
+      dv.mask = "masks/" + view.camera.name + ".png";
+      io::write_png(out / dv.image, img.rgba);
+      io::write_label_png(out / dv.mask, img.labels);
+      dataset.views.push_back(dv);
+      cameras.push_back(view.camera);
+      img.rgba = at::Tensor();  // keep depth and face ids only
+      images.push_back(std::move(img));
+      bar.update(static_cast<long>(i + 1));
+    }
+  }
+  report.seconds_render = seconds_since(t);
+
+  // Ground truth and metadata.
+  t = Clock::now();
+  body::write_body_params_npz(out / "body.npz", fitted);
+  fs::create_directories(out / "gt");
+  body::write_body_params_npz(out / "gt" / "body.npz", truth);
+  {
+    io::MeshData body_mesh;
+    body_mesh.vertices = surface.posed_vertices;
+    body_mesh.faces = surface.faces;
+    io::write_ply_mesh(out / "gt" / "body.ply", body_mesh);
+  }
+  const std::uint64_t sample_seed = o.seed * 1000003ull + static_cast<std::uint64_t>(subject.id);
+  for (std::size_t i = 0; i < avatar.garments.size(); ++i) {
+    const GarmentMesh& g = avatar.garments[i];
+    const std::string name = label_name(g.label());
+    const ColoredMesh cm{g.mesh, avatar.garment_colors[i]};
+    write_colored_mesh(out / "gt" / (name + ".ply"), cm);
+    write_samples(out / "gt" / ("samples_" + name + ".ply"), sample_surface(cm, o.samples, sample_seed + 17 * (i + 1)));
+  }
+  const ColoredMesh skin = skin_surface(avatar);
+  write_colored_mesh(out / "gt" / "skin.ply", skin);
+  write_samples(out / "gt" / "samples_skin.ply", sample_surface(skin, o.samples, sample_seed + 5));
+  std::vector<int64_t> render_face;
+  const ColoredMesh full = full_surface(avatar, &render_face);
+  write_colored_mesh(out / "gt" / "full.ply", full);
+  const SurfaceSamples all = sample_surface(full, o.samples, sample_seed + 3);
+  write_samples(out / "gt" / "samples_full.ply",
+                select_samples(all, visible_samples(all, render_face, cameras, images)));
+
+  Json synth = {{"version", 1},
+                {"subject", subject_json(subject)},
+                {"rig",
+                 {{"radius_m", rig.radius},
+                  {"target", Json::array({rig.target.x, rig.target.y, rig.target.z})},
+                  {"fov_x_deg", rig_options.fov_x_deg},
+                  {"train_views", rig_options.train_views},
+                  {"test_views", rig_options.test_views},
+                  {"test_elevation_deg", rig_options.test_elevation_deg}}},
+                {"render", {{"resolution", o.resolution}, {"supersample", o.supersample}, {"background", "white"}}},
+                {"fit_noise",
+                 {{"rotation_deg", o.fit_noise.rotation_deg},
+                  {"shape", o.fit_noise.shape},
+                  {"translation_m", o.fit_noise.translation}}},
+                {"layering", {{"check", report.layering}, {"repair_rounds", avatar.repairs}, {"min_gap_m", o.dress.min_gap}}},
+                {"body_faces", report.body_faces},
+                {"garment_faces", report.garment_faces}};
+  write_json(out / "synth.json", synth);
+  io::write_scene_json(dataset);
+  report.seconds_write = seconds_since(t);
+  io::read_dataset(out);  // self-check: the dataset must validate
+  return report;
+}
+
+}  // namespace dama::synth

@@ -1,0 +1,43 @@
+#pragma once
+// `dama synth`: one subject → a dataset directory (DESIGN.md §4) with ground truth:
+//   scene.json, images/<view>.png (RGBA: RGB composited on white, alpha = coverage),
+//   masks/<view>.png (label ids at pixel centres), body.npz (fitted = truth + noise),
+//   synth.json (the subject description, rig and layering check),
+//   gt/body.npz (true parameters), gt/body.ply (true posed body), gt/<label>.ply per garment
+//   layer, gt/skin.ply (body faces no garment covers), gt/full.ply (skin + garments),
+//   gt/samples_<label>.ply and gt/samples_skin.ply (area-uniform samples of each surface),
+//   gt/samples_full.ply (samples of full.ply seen by at least one camera).
+#include <cstdint>
+#include <filesystem>
+#include <string>
+
+#include "dama/synth/garments.h"
+#include "dama/synth/rig.h"
+#include "dama/synth/synth_body.h"
+
+namespace dama::synth {
+
+struct SynthOptions {
+  int subject = 0;
+  std::uint64_t seed = 0;
+  int resolution = 512;
+  int supersample = 3;        // RGB anti-aliasing: supersample² samples per pixel
+  RigOptions rig;             // width/height are taken from `resolution`
+  FitNoise fit_noise;
+  int64_t samples = 100000;   // points per samples_*.ply (before the visibility filter of full)
+  int64_t body_faces = 30000; // built-in body template size
+  DressOptions dress;
+};
+
+struct SynthReport {
+  std::string subject;       // one-line description
+  double radius = 0;         // camera distance used (m)
+  int64_t body_faces = 0, garment_faces = 0;
+  int repairs = 0;
+  std::string layering;      // the passing check's summary
+  double seconds_body = 0, seconds_dress = 0, seconds_render = 0, seconds_write = 0;
+};
+
+SynthReport synthesize(const SynthOptions& options, const std::filesystem::path& out_dir);
+
+}  // namespace dama::synth
