@@ -10,6 +10,7 @@
 #include "dama/core/error.h"
 #include "dama/core/rng.h"
 #include "dama/geometry/camera.h"
+#include "dama/render/cpu/raster_cpu.h"
 #include "dama/render/rasterize.h"
 #include "dama/render/reference.h"
 #include "support/test_support.h"
@@ -555,6 +556,33 @@ TEST(Rasterize, IsBitIdenticalForAnyThreadCountAndRun) {
     EXPECT_TRUE(at::equal(one[i], two[i])) << "output " << i << ": 1 vs 2 threads";
     EXPECT_TRUE(at::equal(two[i], again[i])) << "output " << i << ": run to run";
     EXPECT_TRUE(at::equal(one[i], four[i])) << "output " << i << ": 1 vs 4 threads";
+  }
+}
+
+TEST(Rasterize, IsBitIdenticalForEveryPackWidth) {
+  // SSE2 (4 float lanes) and AVX2 (8 lanes, where the CPU has it) run the same lane code.
+  const Camera cam = test_camera(77, 53);
+  SceneSpec spec;
+  spec.count = 800;
+  spec.seed = 17;
+  const Splats base = random_splats(spec, cam);
+  const Cotangents g = random_cotangents(cam, 3, 6);
+  auto run = [&](int bytes) {
+    dama::render::cpu::set_max_pack_bytes(bytes);
+    const Splats s = converted(base, at::kFloat, true);
+    const RenderResult r = dama::render::rasterize(s, cam);
+    std::vector<Tensor> out = vjp(r, s, g);
+    out.insert(out.end(), {r.features, r.alpha, r.depth, r.median_depth, r.normals});
+    return out;
+  };
+  const auto wide = run(32);
+  const int used = dama::render::cpu::pack_bytes();
+  const auto narrow = run(16);
+  EXPECT_EQ(dama::render::cpu::pack_bytes(), 16);
+  dama::render::cpu::set_max_pack_bytes(32);
+  if (used == 16) GTEST_SKIP() << "this CPU has no AVX2: only one pack width to run";
+  for (size_t i = 0; i < wide.size(); ++i) {
+    EXPECT_TRUE(at::equal(wide[i], narrow[i])) << "output " << i;
   }
 }
 

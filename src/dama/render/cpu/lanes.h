@@ -1,104 +1,110 @@
 #pragma once
-// Per-pixel 2DGS evaluation and its VJP on packs of pixels of one row: GCC/Clang vector extensions
-// (4 float lanes on baseline x86-64, 8 with AVX), explicitly SIMD and branch-free. The same
-// templates run on double packs (finite-difference tests), so both precisions share one code path.
+// Per-pixel 2DGS evaluation and its VJP on packs of pixels of one row: GCC/Clang vector extensions,
+// explicitly SIMD and branch-free (4 float lanes with SSE2, 8 with AVX2). The same templates run on
+// double packs (finite-difference tests), so both precisions share one code path. No FMA
+// contraction happens (neither SSE2 nor AVX2 without FMA has it), so every pack width rounds alike
+// and gives bit-identical results.
 #include <cmath>
 #include <cstdint>
 #include <cstring>
+#include <type_traits>
 
 #include "dama/render/cpu/splat_math.h"
 
 namespace dama::render::cpu {
 
-#if defined(__AVX__)
-constexpr int kPackBytes = 32;
-#else
-constexpr int kPackBytes = 16;
+#if defined(__GNUC__)
+#pragma GCC diagnostic push
+#pragma GCC diagnostic ignored "-Wpsabi"  // wide packs only live inside always-inlined code
 #endif
 
-template <typename S>
+#define DAMA_LANES_INLINE inline __attribute__((always_inline))
+
+// Bytes: 16 (SSE2, the x86-64 baseline) or 32 (AVX2, chosen at run time where the CPU has it).
+template <typename Scalar, int Bytes>
 struct Pack;
-template <>
-struct Pack<float> {
-  typedef float V __attribute__((vector_size(kPackBytes)));
-  typedef int32_t M __attribute__((vector_size(kPackBytes)));  // lane masks: 0 or −1
-  typedef int32_t Int;                                         // integer lane type
-  static constexpr int kLanes = kPackBytes / 4;
+template <int Bytes>
+struct Pack<float, Bytes> {
+  typedef float S;
+  typedef float V __attribute__((vector_size(Bytes)));
+  typedef int32_t M __attribute__((vector_size(Bytes)));  // lane masks: 0 or −1
+  typedef int32_t Int;                                    // integer lane type
+  static constexpr int kLanes = Bytes / 4;
 };
-template <>
-struct Pack<double> {
-  typedef double V __attribute__((vector_size(kPackBytes)));
-  typedef int64_t M __attribute__((vector_size(kPackBytes)));
+template <int Bytes>
+struct Pack<double, Bytes> {
+  typedef double S;
+  typedef double V __attribute__((vector_size(Bytes)));
+  typedef int64_t M __attribute__((vector_size(Bytes)));
   typedef int64_t Int;
-  static constexpr int kLanes = kPackBytes / 8;
+  static constexpr int kLanes = Bytes / 8;
 };
+constexpr int kMaxLanes = 8;  // the widest pack (AVX2 floats): scratch padding
 
-template <typename S>
-using Vec = typename Pack<S>::V;
-template <typename S>
-using Mask = typename Pack<S>::M;
-
-template <typename S>
-inline Vec<S> broadcast(S x) {
-  return Vec<S>{} + x;
+template <class P>
+DAMA_LANES_INLINE typename P::V broadcast(typename P::S x) {
+  return typename P::V{} + x;
 }
-template <typename S>
-inline Vec<S> load(const S* p) {
-  Vec<S> v;
+template <class P>
+DAMA_LANES_INLINE typename P::V load(const typename P::S* p) {
+  typename P::V v;
   std::memcpy(&v, p, sizeof v);
   return v;
 }
-template <typename S>
-inline void store(S* p, const Vec<S>& v) {
+template <class P>
+DAMA_LANES_INLINE void store(typename P::S* p, const typename P::V& v) {
   std::memcpy(p, &v, sizeof v);
 }
-template <typename S>
-inline Mask<S> load_int(const typename Pack<S>::Int* p) {
-  Mask<S> v;
+template <class P>
+DAMA_LANES_INLINE typename P::M load_int(const typename P::Int* p) {
+  typename P::M v;
   std::memcpy(&v, p, sizeof v);
   return v;
 }
-template <typename S>
-inline void store_int(typename Pack<S>::Int* p, const Mask<S>& v) {
+template <class P>
+DAMA_LANES_INLINE void store_int(typename P::Int* p, const typename P::M& v) {
   std::memcpy(p, &v, sizeof v);
 }
-template <typename S>
-inline Vec<S> lane_index() {
-  Vec<S> v;
-  for (int i = 0; i < Pack<S>::kLanes; ++i) v[i] = S(i);
+template <class P>
+DAMA_LANES_INLINE typename P::V lane_index() {
+  typename P::V v;
+  for (int i = 0; i < P::kLanes; ++i) v[i] = typename P::S(i);
   return v;
 }
-template <typename S>
-inline int count_lanes(const Mask<S>& m) {
+template <class P>
+DAMA_LANES_INLINE int count_lanes(const typename P::M& m) {
   int n = 0;
-  for (int i = 0; i < Pack<S>::kLanes; ++i) n += m[i] != 0 ? 1 : 0;
+  for (int i = 0; i < P::kLanes; ++i) n += m[i] != 0 ? 1 : 0;
   return n;
 }
 
 // e^x for x in [−87, 0]. float: a Cephes-style polynomial (≈1e-7 relative error); double: std::exp
 // per lane.
-inline Vec<float> exp_nonpositive(const Vec<float>& x) {
-  using V = Vec<float>;
-  using M = Mask<float>;
-  const M n = __builtin_convertvector(x * 1.44269504088896341f - 0.5f, M);  // ≈ round(x / ln 2)
-  const V fn = __builtin_convertvector(n, V);
-  const V r = (x - fn * 0.693359375f) + fn * 2.12194440e-4f;  // x − n ln 2
-  V p = broadcast(1.9875691500e-4f);
-  p = p * r + 1.3981999507e-3f;
-  p = p * r + 8.3334519073e-3f;
-  p = p * r + 4.1665795894e-2f;
-  p = p * r + 1.6666665459e-1f;
-  p = p * r + 5.0000001201e-1f;
-  const V y = p * r * r + r + 1.0f;
-  const M bits = (n + 127) << 23;  // 2^n as float bits, n ∈ [−126, 0]
-  V scale;
-  std::memcpy(&scale, &bits, sizeof scale);
-  return y * scale;
-}
-inline Vec<double> exp_nonpositive(const Vec<double>& x) {
-  Vec<double> y;
-  for (int i = 0; i < Pack<double>::kLanes; ++i) y[i] = std::exp(x[i]);
-  return y;
+template <class P>
+DAMA_LANES_INLINE typename P::V exp_nonpositive(const typename P::V& x) {
+  using V = typename P::V;
+  using M = typename P::M;
+  if constexpr (std::is_same_v<typename P::S, float>) {
+    const M n = __builtin_convertvector(x * 1.44269504088896341f - 0.5f, M);  // ≈ round(x/ln 2)
+    const V fn = __builtin_convertvector(n, V);
+    const V r = (x - fn * 0.693359375f) + fn * 2.12194440e-4f;  // x − n ln 2
+    // e^r ≈ 1 + r + r² p(r), p of degree 5 evaluated in Estrin's scheme (short dependency chains).
+    const V r2 = r * r;
+    const V r4 = r2 * r2;
+    const V lo = 5.0000001201e-1f + r * 1.6666665459e-1f;
+    const V mid = 4.1665795894e-2f + r * 8.3334519073e-3f;
+    const V hi = 1.3981999507e-3f + r * 1.9875691500e-4f;
+    const V p = (lo + r2 * mid) + r4 * hi;
+    const V y = (r2 * p + r) + 1.0f;
+    const M bits = (n + 127) << 23;  // 2^n as float bits, n ∈ [−126, 0]
+    V scale;
+    std::memcpy(&scale, &bits, sizeof scale);
+    return y * scale;
+  } else {
+    V y;
+    for (int i = 0; i < P::kLanes; ++i) y[i] = std::exp(x[i]);
+    return y;
+  }
 }
 
 // What every pixel of one row shares for one splat. With h_v = hv0 + dy M_w fixed along the row,
@@ -112,7 +118,7 @@ struct RowSetup {
 };
 
 template <typename S>
-inline RowSetup<S> make_row_setup(const ProjectedSplat<S>& s, S py) {
+DAMA_LANES_INLINE RowSetup<S> make_row_setup(const ProjectedSplat<S>& s, S py) {
   RowSetup<S> r;
   r.dy = py - s.centre[1];
   for (int k = 0; k < 3; ++k) r.hv[k] = s.hv0[k] + r.dy * s.mw[k];
@@ -131,35 +137,38 @@ inline RowSetup<S> make_row_setup(const ProjectedSplat<S>& s, S py) {
 
 // Horizontal offsets from the splat centre of the pixel columns col0 .. col0 + lanes − 1 (one
 // expression everywhere, so the forward and the backward see bit-identical values).
-template <typename S>
-inline Vec<S> column_offsets(const ProjectedSplat<S>& s, int col0) {
-  return (lane_index<S>() + (S(col0) + S(0.5))) - s.centre[0];
+template <class P>
+DAMA_LANES_INLINE typename P::V column_offsets(const ProjectedSplat<typename P::S>& s, int col0) {
+  using S = typename P::S;
+  return (lane_index<P>() + (S(col0) + S(0.5))) - s.centre[0];
 }
 
 // One ray–splat evaluation per lane. alpha = 0 means "skipped there": ray parallel to the splat
 // (p̃₃ = 0), outside the 3σ footprint (ρ > 9), or α < 1/255.
-template <typename S>
+template <class P>
 struct LanePack {
-  Vec<S> alpha;     // min(0.99, o G), or 0 when skipped
-  Vec<S> z;         // depth of this contribution
-  Vec<S> G;         // Gaussian value after the low-pass min
-  Vec<S> u, v;      // splat-space intersection
-  Vec<S> inv;       // 1 / p̃₃
-  Mask<S> lowpass;  // the screen-space filter won the min
-  Mask<S> clamped;  // the 0.99 clamp was active
+  typename P::V alpha;    // min(0.99, o G), or 0 when skipped
+  typename P::V z;        // depth of this contribution
+  typename P::V G;        // Gaussian value after the low-pass min
+  typename P::V u, v;     // splat-space intersection
+  typename P::V inv;      // 1 / p̃₃
+  typename P::M lowpass;  // the screen-space filter won the min
+  typename P::M clamped;  // the 0.99 clamp was active
 };
 
-template <typename S>
-inline LanePack<S> eval_lanes(const ProjectedSplat<S>& s, const RowSetup<S>& row,
-                              const Vec<S>& dx) {
-  using V = Vec<S>;
-  using M = Mask<S>;
+template <class P>
+DAMA_LANES_INLINE LanePack<P> eval_lanes(const ProjectedSplat<typename P::S>& s,
+                                         const RowSetup<typename P::S>& row,
+                                         const typename P::V& dx) {
+  using S = typename P::S;
+  using V = typename P::V;
+  using M = typename P::M;
   const V p0 = row.a[0] + dx * row.b[0];
   const V p1 = row.a[1] + dx * row.b[1];
   const V p2 = row.a[2] + dx * row.b[2];
   const M crosses = p2 != S(0);
-  const V one = broadcast(S(1));
-  LanePack<S> e;
+  const V one = broadcast<P>(S(1));
+  LanePack<P> e;
   e.inv = one / (crosses ? p2 : one);
   e.u = p0 * e.inv;
   e.v = p1 * e.inv;
@@ -167,26 +176,28 @@ inline LanePack<S> eval_lanes(const ProjectedSplat<S>& s, const RowSetup<S>& row
   const V rho2 = S(kFilterInvSq) * dx * dx + row.rho2_dy;
   e.lowpass = ~(rho3 <= rho2);
   const V rho = e.lowpass ? rho2 : rho3;
-  const V cap = broadcast(S(2 * kCutoffSq));  // anything beyond the cutoff is skipped anyway
-  e.G = exp_nonpositive(S(-0.5) * (rho < cap ? rho : cap));
+  const V cap = broadcast<P>(S(2 * kCutoffSq));  // anything beyond the cutoff is skipped anyway
+  e.G = exp_nonpositive<P>(S(-0.5) * (rho < cap ? rho : cap));
   const V a = s.opacity * e.G;
   e.clamped = a > S(kMaxAlpha);
-  const V alpha = e.clamped ? broadcast(S(kMaxAlpha)) : a;
+  const V alpha = e.clamped ? broadcast<P>(S(kMaxAlpha)) : a;
   const M used = crosses & (rho <= S(kCutoffSq)) & ~(alpha < S(kMinAlpha));
   e.alpha = used ? alpha : V{};
-  e.z = e.lowpass ? broadcast(s.mw[2]) : s.mw[0] * e.u + s.mw[1] * e.v + s.mw[2];
+  e.z = e.lowpass ? broadcast<P>(s.mw[2]) : s.mw[0] * e.u + s.mw[1] * e.v + s.mw[2];
   return e;
 }
 
 // The geometric part of one contribution's VJP per lane, given ∂L/∂G (0 where the clamp was
 // active) and ∂L/∂z; adds Slot::kHu .. Slot::kCentre + 1 (11 values) into acc (planes of
 // `stride`), zero where !used.
-template <typename S>
-inline void accumulate_geometry_vjp(const ProjectedSplat<S>& s, const RowSetup<S>& row,
-                                    const Vec<S>& dx, const LanePack<S>& e, const Mask<S>& used,
-                                    const Vec<S>& dL_dG, const Vec<S>& dL_dz, S* acc, int stride) {
-  using V = Vec<S>;
-  using M = Mask<S>;
+template <class P>
+DAMA_LANES_INLINE void accumulate_geometry_vjp(
+    const ProjectedSplat<typename P::S>& s, const RowSetup<typename P::S>& row,
+    const typename P::V& dx, const LanePack<P>& e, const typename P::M& used,
+    const typename P::V& dL_dG, const typename P::V& dL_dz, typename P::S* acc, int stride) {
+  using S = typename P::S;
+  using V = typename P::V;
+  using M = typename P::M;
   // Intersection branch: ρ₃ = u² + v², z = M_w·(u, v, 1).
   const V du = -e.G * e.u * dL_dG + dL_dz * s.mw[0];
   const V dv = -e.G * e.v * dL_dG + dL_dz * s.mw[1];
@@ -208,7 +219,7 @@ inline void accumulate_geometry_vjp(const ProjectedSplat<S>& s, const RowSetup<S
   const V zero{};
   auto add = [&](int plane, const V& value) {
     S* p = acc + plane * stride;
-    store(p, load(p) + value);
+    store<P>(p, load<P>(p) + value);
   };
   for (int j = 0; j < 3; ++j) {
     add(Slot::kHu + j, isect ? dhu[j] : zero);
@@ -220,5 +231,9 @@ inline void accumulate_geometry_vjp(const ProjectedSplat<S>& s, const RowSetup<S
   add(Slot::kCentre + 0, filt ? k * dx : zero);
   add(Slot::kCentre + 1, filt ? k * row.dy : zero);
 }
+
+#if defined(__GNUC__)
+#pragma GCC diagnostic pop
+#endif
 
 }  // namespace dama::render::cpu

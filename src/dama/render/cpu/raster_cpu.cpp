@@ -9,6 +9,16 @@
 #include <cstring>
 #include <vector>
 
+#if (defined(__x86_64__) || defined(__i386__)) && defined(__GNUC__)
+#define DAMA_HAVE_AVX2_PATH 1
+#else
+#define DAMA_HAVE_AVX2_PATH 0
+#endif
+
+#if defined(__GNUC__)
+#pragma GCC diagnostic ignored "-Wpsabi"  // wide packs only live inside always-inlined code
+#endif
+
 namespace dama::render::cpu {
 namespace {
 
@@ -91,33 +101,34 @@ void radix_sort(std::vector<uint32_t>& keys, std::vector<int32_t>& ids) {
 // per-lane buffers.
 template <typename S>
 struct ForwardScratch {
-  using Int = typename Pack<S>::Int;
+  using Int = typename Pack<S, 16>::Int;
   int P;
   std::vector<S> T, depth, median, done, normals, features;  // normals: 3 planes, features: C
   std::vector<Int> last;
   std::vector<S> w;
   ForwardScratch(int tile_size, int channels)
       : P(tile_size * tile_size),
-        T(P + Pack<S>::kLanes),
-        depth(P + Pack<S>::kLanes),
-        median(P + Pack<S>::kLanes),
-        done(P + Pack<S>::kLanes),
-        normals(static_cast<size_t>(3) * P + Pack<S>::kLanes),
-        features(static_cast<size_t>(channels) * P + Pack<S>::kLanes),
-        last(P + Pack<S>::kLanes),
-        w(tile_size + Pack<S>::kLanes) {}
+        T(P + kMaxLanes),
+        depth(P + kMaxLanes),
+        median(P + kMaxLanes),
+        done(P + kMaxLanes),
+        normals(static_cast<size_t>(3) * P + kMaxLanes),
+        features(static_cast<size_t>(channels) * P + kMaxLanes),
+        last(P + kMaxLanes),
+        w(tile_size + kMaxLanes) {}
 };
 
-template <typename S>
-void forward_tile(const ProjectedSplat<S>* projected, const S* features, int channels,
-                  const TileGrid& grid, const int32_t* tile_offset, const int32_t* tile_splats,
-                  const ForwardOutputs<S>& out, int64_t tile, ForwardScratch<S>& st) {
-  using V = Vec<S>;
-  using M = Mask<S>;
-  constexpr int W = Pack<S>::kLanes;
+template <class P, typename S = typename P::S>
+DAMA_LANES_INLINE void forward_tile(const ProjectedSplat<S>* projected, const S* features,
+                                    int channels, const TileGrid& grid, const int32_t* tile_offset,
+                                    const int32_t* tile_splats, const ForwardOutputs<S>& out,
+                                    int64_t tile, ForwardScratch<S>& st) {
+  using V = typename P::V;
+  using M = typename P::M;
+  constexpr int W = P::kLanes;
   const TileBounds b = tile_bounds(grid, tile);
   const int ts = grid.tile_size;
-  const int P = st.P;
+  const int NP = st.P;
   const int C = channels;
   std::fill(st.T.begin(), st.T.end(), S(1));
   std::fill(st.depth.begin(), st.depth.end(), S(0));
@@ -137,7 +148,7 @@ void forward_tile(const ProjectedSplat<S>* projected, const S* features, int cha
   const int32_t begin = tile_offset[tile];
   const int32_t end = tile_offset[tile + 1];
   int64_t evaluations = 0;
-  const V lanes = lane_index<S>();
+  const V lanes = lane_index<P>();
   for (int32_t pos = begin; pos < end && active > 0; ++pos) {
     const int32_t id = tile_splats[pos];
     const ProjectedSplat<S>& s = projected[id];
@@ -145,39 +156,41 @@ void forward_tile(const ProjectedSplat<S>* projected, const S* features, int cha
     const int r0 = std::max<int>(s.rect[1], b.y0), r1 = std::min<int>(s.rect[3], b.y1);
     const int len = c1 - c0 + 1;
     const S* f = features + static_cast<int64_t>(id) * C;
-    const M contributor = Mask<S>{} + static_cast<typename Pack<S>::Int>(pos - begin + 1);
+    const M contributor = M{} + static_cast<typename P::Int>(pos - begin + 1);
     for (int r = r0; r <= r1; ++r) {
       const RowSetup<S> row = make_row_setup(s, S(r) + S(0.5));
       const int o = (r - b.y0) * ts + (c0 - b.x0);
       int stops = 0;
       for (int j0 = 0; j0 < len; j0 += W) {
         const int q = o + j0;
-        const LanePack<S> e = eval_lanes(s, row, column_offsets(s, c0 + j0));
+        const LanePack<P> e = eval_lanes<P>(s, row, column_offsets<P>(s, c0 + j0));
         const M in_rect = (lanes + S(j0)) < S(len);
-        const V done = load(&st.done[q]);
+        const V done = load<P>(&st.done[q]);
         const M live = in_rect & (e.alpha > S(0)) & (done == S(0));
-        evaluations += count_lanes<S>(in_rect & (done == S(0)));
-        const V t = load(&st.T[q]);
+        evaluations += count_lanes<P>(in_rect & (done == S(0)));
+        const V t = load<P>(&st.T[q]);
         const V next = t * (S(1) - e.alpha);
         const M stop = live & (next < S(kMinTransmittance));
         const M blend = live & ~stop;
         const V w = blend ? e.alpha * t : V{};
-        store(&st.w[j0], w);
-        store(&st.depth[q], load(&st.depth[q]) + w * e.z);
+        store<P>(&st.w[j0], w);
+        store<P>(&st.depth[q], load<P>(&st.depth[q]) + w * e.z);
         for (int k = 0; k < 3; ++k) {
-          S* n = &st.normals[static_cast<size_t>(k) * P + q];
-          store(n, load(n) + w * s.normal[k]);
+          S* n = &st.normals[static_cast<size_t>(k) * NP + q];
+          store<P>(n, load<P>(n) + w * s.normal[k]);
         }
-        store(&st.median[q], (blend & (t > S(kMedianTransmittance))) ? e.z : load(&st.median[q]));
-        store(&st.T[q], blend ? next : t);
-        store_int<S>(&st.last[q], blend ? contributor : load_int<S>(&st.last[q]));
-        store(&st.done[q], stop ? broadcast(S(1)) : done);
-        stops += count_lanes<S>(stop);
+        store<P>(&st.median[q],
+                 (blend & (t > S(kMedianTransmittance))) ? e.z : load<P>(&st.median[q]));
+        store<P>(&st.T[q], blend ? next : t);
+        store_int<P>(&st.last[q], blend ? contributor : load_int<P>(&st.last[q]));
+        store<P>(&st.done[q], stop ? broadcast<P>(S(1)) : done);
+        stops += count_lanes<P>(stop);
       }
       for (int k = 0; k < C; ++k) {
-        S* F = &st.features[static_cast<size_t>(k) * P + o];
+        S* F = &st.features[static_cast<size_t>(k) * NP + o];
         const S fk = f[k];
-        for (int j0 = 0; j0 < len; j0 += W) store(&F[j0], load(&F[j0]) + load(&st.w[j0]) * fk);
+        for (int j0 = 0; j0 < len; j0 += W)
+          store<P>(&F[j0], load<P>(&F[j0]) + load<P>(&st.w[j0]) * fk);
       }
       active -= stops;
     }
@@ -188,10 +201,10 @@ void forward_tile(const ProjectedSplat<S>* projected, const S* features, int cha
       const int p = (r - b.y0) * ts + (c - b.x0);
       const int64_t g = static_cast<int64_t>(r) * grid.width + c;
       for (int k = 0; k < C; ++k) {
-        out.features[g * C + k] = st.features[static_cast<size_t>(k) * P + p];
+        out.features[g * C + k] = st.features[static_cast<size_t>(k) * NP + p];
       }
       for (int k = 0; k < 3; ++k)
-        out.normals[g * 3 + k] = st.normals[static_cast<size_t>(k) * P + p];
+        out.normals[g * 3 + k] = st.normals[static_cast<size_t>(k) * NP + p];
       out.alpha[g] = S(1) - st.T[p];
       out.final_T[g] = st.T[p];
       out.depth_sum[g] = st.depth[p];
@@ -207,7 +220,7 @@ void forward_tile(const ProjectedSplat<S>* projected, const S* features, int cha
 // partial sums (Slot::size(C) planes of `stride` lanes).
 template <typename S>
 struct BackwardScratch {
-  using Int = typename Pack<S>::Int;
+  using Int = typename Pack<S, 16>::Int;
   int P, G, stride;
   std::vector<S> T, s_dot, final_T, g_alpha, g_depth, g_normals, g_features;
   std::vector<Int> last;
@@ -216,32 +229,33 @@ struct BackwardScratch {
   BackwardScratch(int tile_size, int channels)
       : P(tile_size * tile_size),
         G(Slot::size(channels)),
-        stride(tile_size + Pack<S>::kLanes),
-        T(P + Pack<S>::kLanes),
-        s_dot(P + Pack<S>::kLanes),
-        final_T(P + Pack<S>::kLanes),
-        g_alpha(P + Pack<S>::kLanes),
-        g_depth(P + Pack<S>::kLanes),
-        g_normals(static_cast<size_t>(3) * P + Pack<S>::kLanes),
-        g_features(static_cast<size_t>(channels) * P + Pack<S>::kLanes),
-        last(P + Pack<S>::kLanes),
+        stride(tile_size + kMaxLanes),
+        T(P + kMaxLanes),
+        s_dot(P + kMaxLanes),
+        final_T(P + kMaxLanes),
+        g_alpha(P + kMaxLanes),
+        g_depth(P + kMaxLanes),
+        g_normals(static_cast<size_t>(3) * P + kMaxLanes),
+        g_features(static_cast<size_t>(channels) * P + kMaxLanes),
+        last(P + kMaxLanes),
         q(stride),
         w(stride),
         acc(static_cast<size_t>(G) * stride) {}
 };
 
-template <typename S>
-void backward_tile(const ProjectedSplat<S>* projected, const S* features, int channels,
-                   const TileGrid& grid, const int32_t* tile_offset, const int32_t* tile_splats,
-                   const S* final_T, const int32_t* last, const PixelCotangents<S>& cot, S* slots,
-                   int64_t tile, BackwardScratch<S>& st) {
-  using V = Vec<S>;
-  using M = Mask<S>;
-  using Int = typename Pack<S>::Int;
-  constexpr int W = Pack<S>::kLanes;
+template <class P, typename S = typename P::S>
+DAMA_LANES_INLINE void backward_tile(const ProjectedSplat<S>* projected, const S* features,
+                                     int channels, const TileGrid& grid, const int32_t* tile_offset,
+                                     const int32_t* tile_splats, const S* final_T,
+                                     const int32_t* last, const PixelCotangents<S>& cot, S* slots,
+                                     int64_t tile, BackwardScratch<S>& st) {
+  using V = typename P::V;
+  using M = typename P::M;
+  using Int = typename P::Int;
+  constexpr int W = P::kLanes;
   const TileBounds b = tile_bounds(grid, tile);
   const int ts = grid.tile_size;
-  const int P = st.P;
+  const int NP = st.P;
   const int C = channels;
   const int G = st.G;
   const int stride = st.stride;
@@ -258,10 +272,10 @@ void backward_tile(const ProjectedSplat<S>* projected, const S* features, int ch
       st.g_alpha[p] = cot.alpha[g];
       st.g_depth[p] = cot.depth_sum[g];
       for (int k = 0; k < 3; ++k) {
-        st.g_normals[static_cast<size_t>(k) * P + p] = cot.normals[3 * g + k];
+        st.g_normals[static_cast<size_t>(k) * NP + p] = cot.normals[3 * g + k];
       }
       for (int k = 0; k < C; ++k) {
-        st.g_features[static_cast<size_t>(k) * P + p] = cot.features[g * C + k];
+        st.g_features[static_cast<size_t>(k) * NP + p] = cot.features[g * C + k];
       }
       max_last = std::max(max_last, last[g]);
     }
@@ -273,7 +287,7 @@ void backward_tile(const ProjectedSplat<S>* projected, const S* features, int ch
     std::fill_n(slots + e * G, G, S(0));
   }
 
-  const V lanes = lane_index<S>();
+  const V lanes = lane_index<P>();
   for (int k = max_last - 1; k >= 0; --k) {
     const int32_t pos = begin + k;
     const int32_t id = tile_splats[pos];
@@ -283,53 +297,55 @@ void backward_tile(const ProjectedSplat<S>* projected, const S* features, int ch
     const int len = c1 - c0 + 1;
     const S* f = features + static_cast<int64_t>(id) * C;
     S* acc = st.acc.data();
-    std::fill(st.acc.begin(), st.acc.end(), S(0));
-    const M position = Mask<S>{} + static_cast<Int>(k);
+    const int used_lanes = (len + W - 1) / W * W;
+    for (int m = 0; m < G; ++m) std::fill_n(acc + m * stride, used_lanes, S(0));
+    const M position = M{} + static_cast<Int>(k);
 
     for (int r = r0; r <= r1; ++r) {
       const RowSetup<S> row = make_row_setup(s, S(r) + S(0.5));
       const int o = (r - b.y0) * ts + (c0 - b.x0);
       for (int j0 = 0; j0 < len; j0 += W) {
         const int q = o + j0;
-        const V dx = column_offsets(s, c0 + j0);
-        const LanePack<S> e = eval_lanes(s, row, dx);
+        const V dx = column_offsets<P>(s, c0 + j0);
+        const LanePack<P> e = eval_lanes<P>(s, row, dx);
         const M valid =
-            ((lanes + S(j0)) < S(len)) & (e.alpha > S(0)) & (position < load_int<S>(&st.last[q]));
+            ((lanes + S(j0)) < S(len)) & (e.alpha > S(0)) & (position < load_int<P>(&st.last[q]));
         const V a = valid ? e.alpha : V{};
         // ∂L/∂(this splat's colour, depth and normal) · (c, z, n) at these pixels.
-        V qv = load(&st.g_depth[q]) * e.z;
+        V qv = load<P>(&st.g_depth[q]) * e.z;
         for (int m = 0; m < 3; ++m)
-          qv += load(&st.g_normals[static_cast<size_t>(m) * P + q]) * s.normal[m];
+          qv += load<P>(&st.g_normals[static_cast<size_t>(m) * NP + q]) * s.normal[m];
         for (int c = 0; c < C; ++c)
-          qv += load(&st.g_features[static_cast<size_t>(c) * P + q]) * f[c];
+          qv += load<P>(&st.g_features[static_cast<size_t>(c) * NP + q]) * f[c];
         // Un-blend: T in front of this splat, then ∂L/∂α.
         const V one_minus = S(1) - a;
-        const V t = load(&st.T[q]) / one_minus;
+        const V t = load<P>(&st.T[q]) / one_minus;
         const V w = a * t;
-        const V sd = load(&st.s_dot[q]);
-        const V dalpha = t * qv - (sd - load(&st.g_alpha[q]) * load(&st.final_T[q])) / one_minus;
-        store(&st.s_dot[q], valid ? sd + w * qv : sd);
-        store(&st.T[q], t);
-        store(&st.w[j0], w);
+        const V sd = load<P>(&st.s_dot[q]);
+        const V dalpha =
+            t * qv - (sd - load<P>(&st.g_alpha[q]) * load<P>(&st.final_T[q])) / one_minus;
+        store<P>(&st.s_dot[q], valid ? sd + w * qv : sd);
+        store<P>(&st.T[q], t);
+        store<P>(&st.w[j0], w);
         const M gate = valid & ~e.clamped;
         const V dL_dG = gate ? s.opacity * dalpha : V{};
         S* acc_j = acc + j0;
         auto add = [&](int plane, const V& value) {
           S* p = acc_j + plane * stride;
-          store(p, load(p) + value);
+          store<P>(p, load<P>(p) + value);
         };
         add(Slot::kOpacity, gate ? e.G * dalpha : V{});
         for (int m = 0; m < 3; ++m) {
-          add(Slot::kNormal + m, w * load(&st.g_normals[static_cast<size_t>(m) * P + q]));
+          add(Slot::kNormal + m, w * load<P>(&st.g_normals[static_cast<size_t>(m) * NP + q]));
         }
-        accumulate_geometry_vjp(s, row, dx, e, valid, dL_dG, w * load(&st.g_depth[q]), acc_j,
-                                stride);
+        accumulate_geometry_vjp<P>(s, row, dx, e, valid, dL_dG, w * load<P>(&st.g_depth[q]), acc_j,
+                                   stride);
       }
       for (int c = 0; c < C; ++c) {
-        const S* gF = &st.g_features[static_cast<size_t>(c) * P + o];
+        const S* gF = &st.g_features[static_cast<size_t>(c) * NP + o];
         S* af = acc + (Slot::kFeatures + c) * stride;
         for (int j0 = 0; j0 < len; j0 += W) {
-          store(&af[j0], load(&af[j0]) + load(&st.w[j0]) * load(&gF[j0]));
+          store<P>(&af[j0], load<P>(&af[j0]) + load<P>(&st.w[j0]) * load<P>(&gF[j0]));
         }
       }
     }
@@ -343,7 +359,61 @@ void backward_tile(const ProjectedSplat<S>* projected, const S* features, int ch
   }
 }
 
+// The tile kernels for each pack width; the AVX2 ones only run where the CPU has AVX2.
+template <typename S>
+void forward_tile_sse(const ProjectedSplat<S>* projected, const S* features, int channels,
+                      const TileGrid& grid, const int32_t* tile_offset, const int32_t* tile_splats,
+                      const ForwardOutputs<S>& out, int64_t tile, ForwardScratch<S>& st) {
+  forward_tile<Pack<S, 16>>(projected, features, channels, grid, tile_offset, tile_splats, out,
+                            tile, st);
+}
+template <typename S>
+void backward_tile_sse(const ProjectedSplat<S>* projected, const S* features, int channels,
+                       const TileGrid& grid, const int32_t* tile_offset, const int32_t* tile_splats,
+                       const S* final_T, const int32_t* last, const PixelCotangents<S>& cot,
+                       S* slots, int64_t tile, BackwardScratch<S>& st) {
+  backward_tile<Pack<S, 16>>(projected, features, channels, grid, tile_offset, tile_splats, final_T,
+                             last, cot, slots, tile, st);
+}
+#if DAMA_HAVE_AVX2_PATH
+template <typename S>
+__attribute__((target("avx2"))) void forward_tile_avx2(
+    const ProjectedSplat<S>* projected, const S* features, int channels, const TileGrid& grid,
+    const int32_t* tile_offset, const int32_t* tile_splats, const ForwardOutputs<S>& out,
+    int64_t tile, ForwardScratch<S>& st) {
+  forward_tile<Pack<S, 32>>(projected, features, channels, grid, tile_offset, tile_splats, out,
+                            tile, st);
+}
+template <typename S>
+__attribute__((target("avx2"))) void backward_tile_avx2(
+    const ProjectedSplat<S>* projected, const S* features, int channels, const TileGrid& grid,
+    const int32_t* tile_offset, const int32_t* tile_splats, const S* final_T, const int32_t* last,
+    const PixelCotangents<S>& cot, S* slots, int64_t tile, BackwardScratch<S>& st) {
+  backward_tile<Pack<S, 32>>(projected, features, channels, grid, tile_offset, tile_splats, final_T,
+                             last, cot, slots, tile, st);
+}
+#endif
+
+std::atomic<int> g_max_pack_bytes{32};
+
+bool cpu_has_avx2() {
+#if DAMA_HAVE_AVX2_PATH
+  static const bool has = __builtin_cpu_supports("avx2");
+  return has;
+#else
+  return false;
+#endif
+}
+
 }  // namespace
+
+void set_max_pack_bytes(int bytes) {
+  g_max_pack_bytes = bytes;
+}
+
+int pack_bytes() {
+  return g_max_pack_bytes >= 32 && cpu_has_avx2() ? 32 : 16;
+}
 
 TileGrid make_tile_grid(int width, int height, int tile_size) {
   TileGrid g;
@@ -436,10 +506,14 @@ template <typename S>
 void forward(const ProjectedSplat<S>* projected, const S* features, int channels,
              const TileGrid& grid, const int32_t* tile_offset, const int32_t* tile_splats,
              const ForwardOutputs<S>& out) {
+  auto* kernel = &forward_tile_sse<S>;
+#if DAMA_HAVE_AVX2_PATH
+  if (pack_bytes() == 32) kernel = &forward_tile_avx2<S>;
+#endif
   parallel_dynamic(
       grid.count(), [&] { return ForwardScratch<S>(grid.tile_size, channels); },
       [&](ForwardScratch<S>& st, int64_t tile) {
-        forward_tile(projected, features, channels, grid, tile_offset, tile_splats, out, tile, st);
+        kernel(projected, features, channels, grid, tile_offset, tile_splats, out, tile, st);
       });
 }
 
@@ -448,11 +522,15 @@ void backward_tiles(const ProjectedSplat<S>* projected, const S* features, int c
                     const TileGrid& grid, const int32_t* tile_offset, const int32_t* tile_splats,
                     const S* final_T, const int32_t* last, const PixelCotangents<S>& cot,
                     S* slots) {
+  auto* kernel = &backward_tile_sse<S>;
+#if DAMA_HAVE_AVX2_PATH
+  if (pack_bytes() == 32) kernel = &backward_tile_avx2<S>;
+#endif
   parallel_dynamic(
       grid.count(), [&] { return BackwardScratch<S>(grid.tile_size, channels); },
       [&](BackwardScratch<S>& st, int64_t tile) {
-        backward_tile(projected, features, channels, grid, tile_offset, tile_splats, final_T, last,
-                      cot, slots, tile, st);
+        kernel(projected, features, channels, grid, tile_offset, tile_splats, final_T, last, cot,
+               slots, tile, st);
       });
 }
 

@@ -36,6 +36,11 @@ struct TileGrid {
 
 TileGrid make_tile_grid(int width, int height, int tile_size);
 
+// Pixel-pack width of the tile kernels in bytes: 32 (AVX2) where the CPU has it, else 16. Every
+// width gives bit-identical results; set_max_pack_bytes(16) forces the narrow one (tests).
+int pack_bytes();
+void set_max_pack_bytes(int bytes);
+
 // Projects every splat; visible[i] = 1 when splat i can touch a pixel (then projected[i] is set).
 template <typename S>
 void project(const SplatInputs<S>& in, const CameraParams& cam, ProjectedSplat<S>* projected,
