@@ -9,6 +9,7 @@
 #include "dama/core/progress.h"
 #include "dama/geometry/rotation.h"
 #include "dama/losses/anchored_losses.h"
+#include "dama/losses/regularisers.h"
 #include "dama/recon/stage_common.h"
 #include "dama/recon/stages.h"
 
@@ -61,11 +62,6 @@ model::AnchoredGaussians seed_layer(const LiftedLabels& lifted, const model::Anc
   }
   g.features = at::full({g.size(), 3}, 0.5f);
   return g;
-}
-
-at::Tensor anisotropy(const at::Tensor& log_scale) {
-  const auto s = at::exp(log_scale);
-  return at::relu(s.amax(1) / s.amin(1).clamp_min(1e-9) - 1).mean();
 }
 
 struct LayerState {
@@ -131,7 +127,7 @@ void fit_one_layer(const StageContext& ctx, const Stage3Config& cfg, LayerState&
     const auto l_m = (r.features.slice(2, 3, 4) - in_layer.to(at::kFloat)).abs().mean();
     const auto l_s = is_garment(layer.label)
                          ? cfg.lambda_thin * losses::thin_scale(g.log_scale, cfg.thin_scale)
-                         : cfg.lambda_aniso * anisotropy(g.log_scale);
+                         : cfg.lambda_aniso * losses::anisotropy_loss(at::exp(g.log_scale), 1.0);
     const auto l_d =
         losses::canonical_distance(model::means(g, ctx.canonical.surface), canonical_centres);
     const auto l_r = losses::rotation_prior(g.rot_rel);

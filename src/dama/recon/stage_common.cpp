@@ -4,6 +4,8 @@
 
 #include <vector>
 
+#include "dama/losses/depth_normal.h"
+
 namespace dama::recon {
 
 Rng iteration_rng(std::uint64_t seed, int stage, int it) {
@@ -20,6 +22,10 @@ render::Splats make_splats(const std::vector<model::GaussianGeometry>& parts,
     o.push_back(p.opacities);
   }
   return {at::cat(m), at::cat(q), at::cat(s), at::cat(o), at::cat(features)};
+}
+
+at::Tensor depth_normal_loss(const render::RenderResult& render, const geometry::Camera& camera) {
+  return losses::depth_normal_loss(render.normals, render.depth, camera, render.alpha.detach());
 }
 
 at::Tensor random_vector(Rng& rng, int n) {

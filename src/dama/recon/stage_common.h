@@ -18,7 +18,7 @@ Rng iteration_rng(std::uint64_t seed, int stage, int it);
 render::Splats make_splats(const std::vector<model::GaussianGeometry>& parts,
                            const std::vector<at::Tensor>& features);
 
-// The 2DGS depth–normal consistency loss of one render (L_n).
+// The 2DGS depth–normal consistency loss of one render (L_n), weighted by its coverage.
 at::Tensor depth_normal_loss(const render::RenderResult& render, const geometry::Camera& camera);
 
 // n uniform values in [0,1): (n) float32 (random colours, random label vectors).

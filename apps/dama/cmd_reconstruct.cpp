@@ -1,0 +1,54 @@
+// dama reconstruct: dataset directory → layered avatar directory.
+#include "command.h"
+#include "dama/core/json.h"
+#include "dama/core/log.h"
+#include "dama/recon/reconstruct.h"
+
+namespace {
+
+struct Args {
+  std::string data, out, preset = "fast", config, body_model, mean_param;
+  bool resume = false;
+  int seed = -1;
+};
+
+void setup(CLI::App& cmd) {
+  auto args = std::make_shared<Args>();
+  cmd.add_option("--data", args->data, "dataset directory (scene.json, images/, masks/, body.npz)")
+      ->required();
+  cmd.add_option("--out", args->out, "avatar directory to write")->required();
+  cmd.add_option("--preset", args->preset, "paper | fast | test (default fast)");
+  cmd.add_option("--config", args->config,
+                 "JSON file overriding preset values (see docs/reconstruction.md)");
+  cmd.add_option("--body-model", args->body_model,
+                 "SMPL-X model file or folder (for body.model = smplx)");
+  cmd.add_option("--mean-param", args->mean_param,
+                 "positive (default) | signed | free (Table 3 ablation)");
+  cmd.add_option("--seed", args->seed, "random seed (default: the config's, 0)");
+  cmd.add_flag("--resume", args->resume,
+               "continue an interrupted run in --out from its checkpoints");
+  cmd.callback([args] {
+    dama::recon::ReconstructOptions o;
+    o.data = args->data;
+    o.out = args->out;
+    o.config = dama::recon::preset_config(args->preset);
+    if (!args->config.empty()) {
+      o.config =
+          dama::recon::config_from_json(dama::read_json(args->config), o.config, args->config);
+    }
+    if (!args->mean_param.empty()) o.config.mean_param = args->mean_param;
+    if (args->seed >= 0) o.config.seed = static_cast<std::uint64_t>(args->seed);
+    o.body_model_path = args->body_model;
+    o.resume = args->resume;
+    const auto summary = dama::recon::reconstruct(o);
+    dama::log_info("avatar written to ", o.out, " (", summary.gaussians,
+                   " Gaussians; stage times s: 1 = ", summary.stage_seconds.at("stage1"),
+                   ", 2 = ", summary.stage_seconds.at("stage2"),
+                   ", 3 = ", summary.stage_seconds.at("stage3"), ")");
+  });
+}
+
+const dama::cli::Registration reg("reconstruct",
+                                  "reconstruct a layered avatar from a dataset directory", setup);
+
+}  // namespace
