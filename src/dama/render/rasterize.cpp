@@ -56,7 +56,7 @@ cpu::SplatInputs<S> splat_inputs(const at::Tensor& means, const at::Tensor& quat
 // Everything the forward pass produces; the tensors after `median` are kept for the backward.
 struct ForwardState {
   at::Tensor features, alpha, depth_sum, normals, median;
-  at::Tensor projected, order, entry_base, tile_offset, tile_splats, entry_slot, final_T, last;
+  at::Tensor projected, order, entry_base, tile_offset, tile_splats, tile_entry, final_T, last;
   int64_t visible_count = 0;
   int64_t evaluations = -1;  // counted only when asked for
 };
@@ -88,10 +88,10 @@ ForwardState run_forward(const at::Tensor& means, const at::Tensor& quats, const
   require(entries <= INT_MAX, "splats", "too many (tile, splat) pairs for one image");
   st.tile_offset = at::empty({grid.count() + 1}, at::kInt);
   st.tile_splats = at::empty({entries}, at::kInt);
-  st.entry_slot = at::empty({entries}, at::kInt);
+  st.tile_entry = at::empty({entries}, at::kInt);
   cpu::fill_tiles(proj, st.order.data_ptr<int32_t>(), st.entry_base.data_ptr<int32_t>(),
                   st.visible_count, grid, st.tile_offset.data_ptr<int32_t>(),
-                  st.tile_splats.data_ptr<int32_t>(), st.entry_slot.data_ptr<int32_t>());
+                  st.tile_splats.data_ptr<int32_t>(), st.tile_entry.data_ptr<int32_t>());
 
   const auto opts = means.options();
   st.features = at::empty({H, W, C}, opts);
@@ -130,7 +130,7 @@ variable_list forward_impl(AutogradContext* ctx, const at::Tensor& means, const 
   sd["entry_base"] = st.entry_base;
   sd["tile_offset"] = st.tile_offset;
   sd["tile_splats"] = st.tile_splats;
-  sd["entry_slot"] = st.entry_slot;
+  sd["tile_entry"] = st.tile_entry;
   sd["final_T"] = st.final_T;
   sd["last"] = st.last;
   sd["camera"] = pod_to_tensor(&cam, sizeof cam);
@@ -156,7 +156,7 @@ variable_list backward_impl(AutogradContext* ctx, const variable_list& grads) {
   const at::Tensor entry_base = sd["entry_base"].toTensor();
   const at::Tensor tile_offset = sd["tile_offset"].toTensor();
   const at::Tensor tile_splats = sd["tile_splats"].toTensor();
-  const at::Tensor entry_slot = sd["entry_slot"].toTensor();
+  const at::Tensor tile_entry = sd["tile_entry"].toTensor();
   const at::Tensor final_T = sd["final_T"].toTensor();
   const at::Tensor last = sd["last"].toTensor();
   const int64_t visible_count = sd["visible_count"].toInt();
@@ -177,8 +177,8 @@ variable_list backward_impl(AutogradContext* ctx, const variable_list& grads) {
   cpu::PixelCotangents<S> cot{g_features.data_ptr<S>(), g_alpha.data_ptr<S>(),
                               g_depth.data_ptr<S>(), g_normals.data_ptr<S>()};
   cpu::backward_tiles(proj, in.features, in.channels, grid, tile_offset.data_ptr<int32_t>(),
-                      tile_splats.data_ptr<int32_t>(), final_T.data_ptr<S>(),
-                      last.data_ptr<int32_t>(), cot, slots.data_ptr<S>());
+                      tile_splats.data_ptr<int32_t>(), tile_entry.data_ptr<int32_t>(),
+                      final_T.data_ptr<S>(), last.data_ptr<int32_t>(), cot, slots.data_ptr<S>());
 
   at::Tensor d_means = at::zeros_like(means);
   at::Tensor d_quats = at::zeros_like(quats);
@@ -188,7 +188,7 @@ variable_list backward_impl(AutogradContext* ctx, const variable_list& grads) {
   cpu::SplatGradients<S> out{d_means.data_ptr<S>(), d_quats.data_ptr<S>(), d_scales.data_ptr<S>(),
                              d_opacities.data_ptr<S>(), d_features.data_ptr<S>()};
   cpu::backward_splats(in, cam, proj, order.data_ptr<int32_t>(), entry_base.data_ptr<int32_t>(),
-                       visible_count, entry_slot.data_ptr<int32_t>(), slots.data_ptr<S>(), out);
+                       visible_count, slots.data_ptr<S>(), out);
   return {d_means, d_quats, d_scales, d_opacities, d_features, at::Tensor(), at::Tensor()};
 }
 

@@ -246,9 +246,10 @@ struct BackwardScratch {
 template <class P, typename S = typename P::S>
 DAMA_LANES_INLINE void backward_tile(const ProjectedSplat<S>* projected, const S* features,
                                      int channels, const TileGrid& grid, const int32_t* tile_offset,
-                                     const int32_t* tile_splats, const S* final_T,
-                                     const int32_t* last, const PixelCotangents<S>& cot, S* slots,
-                                     int64_t tile, BackwardScratch<S>& st) {
+                                     const int32_t* tile_splats, const int32_t* tile_entry,
+                                     const S* final_T, const int32_t* last,
+                                     const PixelCotangents<S>& cot, S* slots, int64_t tile,
+                                     BackwardScratch<S>& st) {
   using V = typename P::V;
   using M = typename P::M;
   using Int = typename P::Int;
@@ -284,7 +285,7 @@ DAMA_LANES_INLINE void backward_tile(const ProjectedSplat<S>* projected, const S
   const int32_t end = tile_offset[tile + 1];
   // Splats behind every pixel's last contributor receive nothing.
   for (int64_t e = static_cast<int64_t>(begin) + max_last; e < end; ++e) {
-    std::fill_n(slots + e * G, G, S(0));
+    std::fill_n(slots + static_cast<int64_t>(tile_entry[e]) * G, G, S(0));
   }
 
   const V lanes = lane_index<P>();
@@ -350,7 +351,7 @@ DAMA_LANES_INLINE void backward_tile(const ProjectedSplat<S>* projected, const S
       }
     }
     // Lane partial sums → this (tile, splat) slot, in a fixed order.
-    S* slot = slots + static_cast<int64_t>(pos) * G;
+    S* slot = slots + static_cast<int64_t>(tile_entry[pos]) * G;
     for (int m = 0; m < G; ++m) {
       S sum = S(0);
       for (int j = 0; j < len; ++j) sum += acc[m * stride + j];
@@ -370,10 +371,11 @@ void forward_tile_sse(const ProjectedSplat<S>* projected, const S* features, int
 template <typename S>
 void backward_tile_sse(const ProjectedSplat<S>* projected, const S* features, int channels,
                        const TileGrid& grid, const int32_t* tile_offset, const int32_t* tile_splats,
-                       const S* final_T, const int32_t* last, const PixelCotangents<S>& cot,
-                       S* slots, int64_t tile, BackwardScratch<S>& st) {
-  backward_tile<Pack<S, 16>>(projected, features, channels, grid, tile_offset, tile_splats, final_T,
-                             last, cot, slots, tile, st);
+                       const int32_t* tile_entry, const S* final_T, const int32_t* last,
+                       const PixelCotangents<S>& cot, S* slots, int64_t tile,
+                       BackwardScratch<S>& st) {
+  backward_tile<Pack<S, 16>>(projected, features, channels, grid, tile_offset, tile_splats,
+                             tile_entry, final_T, last, cot, slots, tile, st);
 }
 #if DAMA_HAVE_AVX2_PATH
 template <typename S>
@@ -387,10 +389,11 @@ __attribute__((target("avx2"))) void forward_tile_avx2(
 template <typename S>
 __attribute__((target("avx2"))) void backward_tile_avx2(
     const ProjectedSplat<S>* projected, const S* features, int channels, const TileGrid& grid,
-    const int32_t* tile_offset, const int32_t* tile_splats, const S* final_T, const int32_t* last,
-    const PixelCotangents<S>& cot, S* slots, int64_t tile, BackwardScratch<S>& st) {
-  backward_tile<Pack<S, 32>>(projected, features, channels, grid, tile_offset, tile_splats, final_T,
-                             last, cot, slots, tile, st);
+    const int32_t* tile_offset, const int32_t* tile_splats, const int32_t* tile_entry,
+    const S* final_T, const int32_t* last, const PixelCotangents<S>& cot, S* slots, int64_t tile,
+    BackwardScratch<S>& st) {
+  backward_tile<Pack<S, 32>>(projected, features, channels, grid, tile_offset, tile_splats,
+                             tile_entry, final_T, last, cot, slots, tile, st);
 }
 #endif
 
@@ -470,7 +473,7 @@ int64_t sort_and_count(const ProjectedSplat<S>* projected, const uint8_t* visibl
 template <typename S>
 void fill_tiles(const ProjectedSplat<S>* projected, const int32_t* order, const int32_t* entry_base,
                 int64_t visible_count, const TileGrid& grid, int32_t* tile_offset,
-                int32_t* tile_splats, int32_t* entry_slot) {
+                int32_t* tile_splats, int32_t* tile_entry) {
   const int64_t tiles = grid.count();
   std::vector<int32_t> cursor(tiles + 1, 0);
   for (int64_t k = 0; k < visible_count; ++k) {
@@ -496,7 +499,7 @@ void fill_tiles(const ProjectedSplat<S>* projected, const int32_t* order, const 
       for (int tx = tx0; tx <= tx1; ++tx) {
         const int32_t pos = cursor[static_cast<int64_t>(ty) * grid.tiles_x + tx]++;
         tile_splats[pos] = id;
-        entry_slot[e++] = pos;
+        tile_entry[pos] = e++;
       }
     }
   }
@@ -520,8 +523,8 @@ void forward(const ProjectedSplat<S>* projected, const S* features, int channels
 template <typename S>
 void backward_tiles(const ProjectedSplat<S>* projected, const S* features, int channels,
                     const TileGrid& grid, const int32_t* tile_offset, const int32_t* tile_splats,
-                    const S* final_T, const int32_t* last, const PixelCotangents<S>& cot,
-                    S* slots) {
+                    const int32_t* tile_entry, const S* final_T, const int32_t* last,
+                    const PixelCotangents<S>& cot, S* slots) {
   auto* kernel = &backward_tile_sse<S>;
 #if DAMA_HAVE_AVX2_PATH
   if (pack_bytes() == 32) kernel = &backward_tile_avx2<S>;
@@ -529,16 +532,16 @@ void backward_tiles(const ProjectedSplat<S>* projected, const S* features, int c
   parallel_dynamic(
       grid.count(), [&] { return BackwardScratch<S>(grid.tile_size, channels); },
       [&](BackwardScratch<S>& st, int64_t tile) {
-        kernel(projected, features, channels, grid, tile_offset, tile_splats, final_T, last, cot,
-               slots, tile, st);
+        kernel(projected, features, channels, grid, tile_offset, tile_splats, tile_entry, final_T,
+               last, cot, slots, tile, st);
       });
 }
 
 template <typename S>
 void backward_splats(const SplatInputs<S>& in, const CameraParams& cam,
                      const ProjectedSplat<S>* projected, const int32_t* order,
-                     const int32_t* entry_base, int64_t visible_count, const int32_t* entry_slot,
-                     const S* slots, const SplatGradients<S>& grads) {
+                     const int32_t* entry_base, int64_t visible_count, const S* slots,
+                     const SplatGradients<S>& grads) {
   const int C = in.channels;
   const size_t G = static_cast<size_t>(Slot::size(C));
   at::parallel_for(0, visible_count, 512, [&](int64_t begin, int64_t end) {
@@ -547,7 +550,7 @@ void backward_splats(const SplatInputs<S>& in, const CameraParams& cam,
       const int32_t id = order[k];
       std::fill(sum.begin(), sum.end(), 0.0);
       for (int32_t e = entry_base[k]; e < entry_base[k + 1]; ++e) {
-        const S* slot = slots + static_cast<int64_t>(entry_slot[e]) * G;
+        const S* slot = slots + static_cast<int64_t>(e) * G;
         for (size_t j = 0; j < G; ++j) sum[j] += slot[j];
       }
       double mean[3], quat[4], scale[2];
@@ -581,11 +584,11 @@ void backward_splats(const SplatInputs<S>& in, const CameraParams& cam,
   template void forward<S>(const ProjectedSplat<S>*, const S*, int, const TileGrid&,             \
                            const int32_t*, const int32_t*, const ForwardOutputs<S>&);            \
   template void backward_tiles<S>(const ProjectedSplat<S>*, const S*, int, const TileGrid&,      \
-                                  const int32_t*, const int32_t*, const S*, const int32_t*,      \
-                                  const PixelCotangents<S>&, S*);                                \
+                                  const int32_t*, const int32_t*, const int32_t*, const S*,      \
+                                  const int32_t*, const PixelCotangents<S>&, S*);                \
   template void backward_splats<S>(const SplatInputs<S>&, const CameraParams&,                   \
                                    const ProjectedSplat<S>*, const int32_t*, const int32_t*,     \
-                                   int64_t, const int32_t*, const S*, const SplatGradients<S>&);
+                                   int64_t, const S*, const SplatGradients<S>&);
 
 DAMA_INSTANTIATE(float)
 DAMA_INSTANTIATE(double)

@@ -55,12 +55,13 @@ int64_t sort_and_count(const ProjectedSplat<S>* projected, const uint8_t* visibl
                        const TileGrid& grid, int32_t* order, int32_t* entry_base, int64_t* entries);
 
 // Per-tile front-to-back splat lists: tile t holds tile_splats[tile_offset[t], tile_offset[t+1]).
-// entry_slot[entry_base[k] + m] = position in tile_splats of the m-th tile (row-major within its
-// rectangle) of splat order[k]. tile_offset: grid.count() + 1 values; the others E = entry_base[V].
+// tile_entry[pos] = the splat-major index of that (tile, splat) pair: entries of splat order[k]
+// are entry_base[k] .. entry_base[k+1] − 1, its tiles in row-major order. tile_offset has
+// grid.count() + 1 values; tile_splats and tile_entry E = entry_base[V].
 template <typename S>
 void fill_tiles(const ProjectedSplat<S>* projected, const int32_t* order, const int32_t* entry_base,
                 int64_t visible_count, const TileGrid& grid, int32_t* tile_offset,
-                int32_t* tile_splats, int32_t* entry_slot);
+                int32_t* tile_splats, int32_t* tile_entry);
 
 template <typename S>
 struct ForwardOutputs {
@@ -87,12 +88,14 @@ struct PixelCotangents {
   const S* normals;    // (H,W,3)
 };
 
-// Per-(tile, splat) partial sums of the VJP: slots has E × Slot::size(C) values, slot e belongs to
-// tile_splats[e]. Every slot is written.
+// Per-(tile, splat) partial sums of the VJP: slots has E × Slot::size(C) values, stored in
+// splat-major entry order (slot tile_entry[pos] belongs to tile_splats[pos]). Every slot is
+// written.
 template <typename S>
 void backward_tiles(const ProjectedSplat<S>* projected, const S* features, int channels,
                     const TileGrid& grid, const int32_t* tile_offset, const int32_t* tile_splats,
-                    const S* final_T, const int32_t* last, const PixelCotangents<S>& cot, S* slots);
+                    const int32_t* tile_entry, const S* final_T, const int32_t* last,
+                    const PixelCotangents<S>& cot, S* slots);
 
 template <typename S>
 struct SplatGradients {
@@ -108,7 +111,7 @@ struct SplatGradients {
 template <typename S>
 void backward_splats(const SplatInputs<S>& in, const CameraParams& cam,
                      const ProjectedSplat<S>* projected, const int32_t* order,
-                     const int32_t* entry_base, int64_t visible_count, const int32_t* entry_slot,
-                     const S* slots, const SplatGradients<S>& grads);
+                     const int32_t* entry_base, int64_t visible_count, const S* slots,
+                     const SplatGradients<S>& grads);
 
 }  // namespace dama::render::cpu
