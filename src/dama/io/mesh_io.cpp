@@ -286,14 +286,17 @@ MeshData read_ply_mesh(const fs::path& path) {
       for (std::size_t r = 0; r + 1 < list.offsets.size(); ++r) {
         const std::int64_t first = list.offsets[r];
         const std::int64_t n = list.offsets[r + 1] - first;
-        require(n >= 3, source,
-                "face " + std::to_string(r) + " has " + std::to_string(n) +
-                    " vertices (at least 3 needed)");
+        if (n < 3) {
+          throw Error(source, "face " + std::to_string(r) + " has " + std::to_string(n) +
+                                  " vertices (at least 3 needed)");
+        }
         for (std::int64_t k = 0; k < n; ++k) {
           const std::int64_t idx = list.values[first + k];
-          require(idx >= 0 && idx < v, source,
-                  "face " + std::to_string(r) + " refers to vertex " + std::to_string(idx) +
-                      ", but the file has " + std::to_string(v) + " vertices");
+          if (idx < 0 || idx >= v) {
+            throw Error(source, "face " + std::to_string(r) + " refers to vertex " +
+                                    std::to_string(idx) + ", but the file has " +
+                                    std::to_string(v) + " vertices");
+          }
         }
         fan_triangulate(list.values.data() + first, n, tris);
       }

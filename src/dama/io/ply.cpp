@@ -160,7 +160,7 @@ struct ValueSource {
   std::int64_t row = 0;
 
   [[noreturn]] void truncated() const {
-    throw Error(source, "truncated data: element '" + element->name + "' ends at row " +
+    throw Error(source, "truncated data: the file ends in element '" + element->name + "' at row " +
                             std::to_string(row) + " of " + std::to_string(element->count));
   }
 
@@ -181,8 +181,17 @@ struct ValueSource {
   }
 };
 
-int count_header_lines(const std::string& bytes, std::size_t data_offset) {
-  return static_cast<int>(std::count(bytes.begin(), bytes.begin() + data_offset, '\n'));
+// The data section in one read (no stream-buffer copies: splat files are large).
+std::string read_data_section(const fs::path& path, std::size_t offset) {
+  const std::string source = path.string();
+  std::ifstream in(path, std::ios::binary | std::ios::ate);
+  require(in.good(), source, std::string("cannot open: ") + std::strerror(errno));
+  const auto size = static_cast<std::size_t>(in.tellg());
+  std::string data(size > offset ? size - offset : 0, '\0');
+  in.seekg(static_cast<std::streamoff>(offset));
+  in.read(data.data(), static_cast<std::streamsize>(data.size()));
+  require(static_cast<std::size_t>(in.gcount()) == data.size(), source, "read failed");
+  return data;
 }
 
 }  // namespace
@@ -221,6 +230,10 @@ const char* ply_type_name(PlyType type) {
       return "double";
   }
   return "?";
+}
+
+int ply_type_size(PlyType type) {
+  return type_size(type);
 }
 
 const char* ply_format_name(PlyFormat format) {
@@ -306,6 +319,7 @@ PlyHeader read_ply_header(const fs::path& path) {
   }
   require(have_format, source, "header has no 'format' line");
   header.data_offset = static_cast<std::size_t>(in.tellg());
+  header.lines = line_no;
   return header;
 }
 
@@ -313,14 +327,13 @@ PlyContent read_ply(const fs::path& path, const PlyRequest& request) {
   PlyContent content;
   content.header = read_ply_header(path);
   const PlyHeader& header = content.header;
-  const std::string bytes = read_file(path);
+  const std::string data = read_data_section(path, header.data_offset);
   const std::string source = path.string();
-  const char* begin = bytes.data() + std::min(header.data_offset, bytes.size());
-  const char* end = bytes.data() + bytes.size();
+  const char* begin = data.data();
+  const char* end = data.data() + data.size();
   BinaryCursor binary(begin, end, header.format == PlyFormat::kBinaryBigEndian);
   AsciiCursor ascii(begin, end);
-  ValueSource values{header.format, &binary, &ascii, count_header_lines(bytes, header.data_offset),
-                     source};
+  ValueSource values{header.format, &binary, &ascii, header.lines, source};
 
   for (const PlyElement& element : header.elements) {
     values.element = &element;

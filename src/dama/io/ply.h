@@ -35,6 +35,7 @@ struct PlyHeader {
   std::vector<std::string> comments;
   std::vector<PlyElement> elements;
   std::size_t data_offset = 0;                            // first byte after "end_header\n"
+  int lines = 0;                                          // header lines, "ply" to "end_header"
   const PlyElement* find(const std::string& name) const;  // nullptr when absent
 };
 
@@ -42,6 +43,7 @@ struct PlyHeader {
 PlyHeader read_ply_header(const std::filesystem::path& path);
 
 const char* ply_type_name(PlyType type);  // "float", "uchar", ...
+int ply_type_size(PlyType type);          // bytes in binary files
 const char* ply_format_name(PlyFormat format);
 
 // Values of one list property: items of row r are values[offsets[r] .. offsets[r+1]).

@@ -60,8 +60,9 @@ void write_splat_ply(const fs::path& path, const SplatCloud& splats, float thick
     const float* q = qp + 4 * i;
     const double qn = std::sqrt(double(q[0]) * q[0] + double(q[1]) * q[1] + double(q[2]) * q[2] +
                                 double(q[3]) * q[3]);
-    require(qn > 0 && std::isfinite(qn), source,
-            "splat " + std::to_string(i) + " has a zero or non-finite quaternion");
+    if (!(qn > 0 && std::isfinite(qn))) {
+      throw Error(source, "splat " + std::to_string(i) + " has a zero or non-finite quaternion");
+    }
     const double w = q[0] / qn, x = q[1] / qn, y = q[2] / qn, z = q[3] / qn;
     for (int k = 0; k < 3; ++k) append_binary(body, mp[3 * i + k]);
     // Third column of the rotation matrix: the surfel normal.
@@ -75,8 +76,10 @@ void write_splat_ply(const fs::path& path, const SplatCloud& splats, float thick
     append_binary(body, static_cast<float>(std::log(o / (1.0 - o))));
     for (int k = 0; k < 3; ++k) {
       const float s = k < scale_cols ? sp[scale_cols * i + k] : thickness;
-      require(s > 0 && std::isfinite(s), source,
-              "splat " + std::to_string(i) + " has a non-positive scale " + std::to_string(s));
+      if (!(s > 0 && std::isfinite(s))) {
+        throw Error(source, "splat " + std::to_string(i) +
+                                " has a non-positive or non-finite scale " + std::to_string(s));
+      }
       append_binary(body, static_cast<float>(std::log(static_cast<double>(s))));
     }
     for (double c : {w, x, y, z}) append_binary(body, static_cast<float>(c));
