@@ -319,12 +319,12 @@ DAMA_LANES_INLINE void backward_tile(const ProjectedSplat<S>* projected, const S
         for (int c = 0; c < C; ++c)
           qv += load<P>(&st.g_features[static_cast<size_t>(c) * NP + q]) * f[c];
         // Un-blend: T in front of this splat, then ∂L/∂α.
-        const V one_minus = S(1) - a;
-        const V t = load<P>(&st.T[q]) / one_minus;
+        const V inv_one_minus = S(1) / (S(1) - a);  // 1 − α ≥ 0.01
+        const V t = load<P>(&st.T[q]) * inv_one_minus;
         const V w = a * t;
         const V sd = load<P>(&st.s_dot[q]);
         const V dalpha =
-            t * qv - (sd - load<P>(&st.g_alpha[q]) * load<P>(&st.final_T[q])) / one_minus;
+            t * qv - (sd - load<P>(&st.g_alpha[q]) * load<P>(&st.final_T[q])) * inv_one_minus;
         store<P>(&st.s_dot[q], valid ? sd + w * qv : sd);
         store<P>(&st.T[q], t);
         store<P>(&st.w[j0], w);
