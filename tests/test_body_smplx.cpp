@@ -370,6 +370,40 @@ TEST_F(Smplx, SubdividedModelPosesConsistently) {
   }
 }
 
+TEST_F(Smplx, ForwardIsDifferentiable) {
+  const BodyModel model = load_smplx(dir_->path());
+  at::manual_seed(13);
+  const at::Tensor pose = (at::randn({1, 55, 3}, at::kDouble) * 0.3).requires_grad_(true);
+  const at::Tensor shape = at::randn({1, 26}, at::kDouble).requires_grad_(true);
+  const at::Tensor transl = at::randn({1, 3}, at::kDouble).requires_grad_(true);
+  const at::Tensor probe = at::randn({1, model.num_vertices(), 3}, at::kDouble);
+  auto loss = [&](const at::Tensor& p, const at::Tensor& s, const at::Tensor& t) {
+    return (model.forward(p, s, t).vertices * probe).sum();
+  };
+  loss(pose, shape, transl).backward();
+  // Central differences on a few coordinates of each input.
+  const double h = 1e-6;
+  for (const auto& [input, grad] :
+       {std::make_pair(pose, pose.grad()), std::make_pair(shape, shape.grad()),
+        std::make_pair(transl, transl.grad())}) {
+    for (int64_t k : {int64_t{0}, int64_t{2}}) {
+      const at::Tensor base = input.detach().clone();
+      at::Tensor plus = base.clone(), minus = base.clone();
+      plus.view({-1})[k] += h;
+      minus.view({-1})[k] -= h;
+      auto eval = [&](const at::Tensor& x) {
+        at::NoGradGuard no_grad;
+        return loss(input.is_same(pose) ? x : pose.detach(),
+                    input.is_same(shape) ? x : shape.detach(),
+                    input.is_same(transl) ? x : transl.detach())
+            .item<double>();
+      };
+      const double numeric = (eval(plus) - eval(minus)) / (2 * h);
+      EXPECT_NEAR(grad.view({-1})[k].item<double>(), numeric, 1e-5 * (1 + std::abs(numeric)));
+    }
+  }
+}
+
 TEST_F(Smplx, MissingModelSaysWhereSmplxComesFrom) {
   const fs::path missing = dir_->path() / "nowhere";
   EXPECT_DAMA_ERROR(load_smplx(missing), "smpl-x.is.tue.mpg.de");

@@ -12,7 +12,8 @@
 //   β1 girth:           +1 = torso and limbs 10 % thicker about their bones
 //   β2 shoulder width:  +1 = shoulders 5 cm further apart (arms move with them)
 //   β3 hip width:       +1 = hips 5 cm further apart (legs move with them)
-// Sensible values lie in [−2, 2]. The 22 body joints drive the surface; the jaw moves the chin;
+// Sensible values lie in [−2, 2]; betas beyond the fourth are ignored (with a warning when
+// non-zero, e.g. SMPL-X betas). The 22 body joints drive the surface; the jaw moves the chin;
 // the mitten fingers follow their finger joints (the four fingers are fused, the thumb is
 // free); the eye joints exist and accept poses but carry no geometry.
 #include <cstdint>

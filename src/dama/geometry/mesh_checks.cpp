@@ -253,6 +253,10 @@ SelfIntersections find_self_intersections(const at::Tensor& vertices, const at::
   SelfIntersections out;
   out.count = count.load();
   out.pairs = at::tensor(pairs, at::kLong).view({-1, 2}).clone();
+  if (out.pairs.size(0) > 1) {  // deterministic order regardless of threads
+    const at::Tensor key = out.pairs.select(1, 0) * F + out.pairs.select(1, 1);
+    out.pairs = out.pairs.index_select(0, std::get<1>(key.sort()));
+  }
   return out;
 }
 

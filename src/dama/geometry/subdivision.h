@@ -20,7 +20,8 @@ struct Subdivision {
   at::Tensor vertex_parents;  // (V+E,2) int64: both parents of each vertex (a, a for old ones)
   int64_t num_old_vertices = 0;
 
-  // (V, ...) → (V+E, ...): copies old rows, averages the two parents for new rows.
+  // (V, ...) → (V+E, ...): copies old rows, averages the two parents for new rows (integer
+  // data: new rows take the first parent's value).
   at::Tensor interpolate(const at::Tensor& per_vertex) const;
   // (F, ...) → (4F, ...): each child takes its parent's row.
   at::Tensor carry_faces(const at::Tensor& per_face) const;
