@@ -9,11 +9,13 @@
 
 #include "dama/body/body_checks.h"
 #include "dama/body/builtin.h"
+#include "dama/body/builtin_cache.h"
 #include "dama/body/skeleton.h"
 #include "dama/geometry/mesh_checks.h"
 #include "dama/geometry/mesh_distance.h"
 #include "dama/geometry/subdivision.h"
 #include "dama/geometry/trimesh.h"
+#include "support/test_support.h"
 
 using namespace dama::body;
 namespace geo = dama::geometry;
@@ -271,4 +273,25 @@ TEST(BuiltinBody, GenerationIsDeterministicAndSized) {
   EXPECT_NEAR(static_cast<double>(small.num_faces()), 8000.0, 0.15 * 8000);
   EXPECT_TRUE(geo::check_topology(small.template_vertices(), small.faces()).watertight());
   EXPECT_TRUE(at::equal(small.data().joint_template, body().data().joint_template));
+}
+
+TEST(BuiltinBody, DiskCacheRoundTripsAndRejectsMismatches) {
+  dama::test::TempDir dir;
+  const auto path = dir / "entry.npz";
+  builtin_cache::store(path, 42, body().data());
+  LbsData back;
+  ASSERT_TRUE(builtin_cache::load(path, 42, back));
+  EXPECT_TRUE(at::equal(back.v_template, body().template_vertices()));
+  EXPECT_TRUE(at::equal(back.faces, body().faces()));
+  EXPECT_TRUE(at::equal(back.weights, body().skinning_weights()));
+  EXPECT_TRUE(at::equal(back.posedirs.to_dense(), body().data().posedirs.to_dense()));
+  const BodyModel reloaded(back);
+  BodyParams p;
+  p.body_pose = at::randn({63}) * 0.3;
+  EXPECT_TRUE(at::allclose(reloaded.pose(p).vertices, body().pose(p).vertices, 1e-6, 1e-6));
+  LbsData other;
+  EXPECT_FALSE(builtin_cache::load(path, 43, other));  // another fingerprint
+  dama::test::write_bytes(dir / "broken.npz", "not a zip");
+  EXPECT_FALSE(builtin_cache::load(dir / "broken.npz", 42, other));
+  EXPECT_FALSE(builtin_cache::load(dir / "absent.npz", 42, other));
 }

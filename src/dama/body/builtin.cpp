@@ -10,6 +10,7 @@
 #include <mutex>
 #include <numeric>
 
+#include "dama/body/builtin_cache.h"
 #include "dama/body/builtin_figure.h"
 #include "dama/body/skeleton.h"
 #include "dama/core/error.h"
@@ -27,12 +28,16 @@ using figure::Figure;
 using figure::Primitive;
 using geometry::Vec3;
 
+// Bump when the generation code changes in a way the fingerprint below cannot see (it covers
+// the figure's joints and primitives, the face count and these constants).
+constexpr int64_t kGeneratorVersion = 1;
 constexpr double kGridSpacing = 0.007;  // marching-tetrahedra grid before remeshing
 constexpr double kStatureStep = 0.10;   // β0 = +1 → 10 cm
 constexpr double kGirthStep = 0.10;     // β1 = +1 → 10 % thicker
 constexpr double kShoulderStep = 0.05;  // β2 = +1 → 5 cm wider
 constexpr double kHipStep = 0.05;       // β3 = +1 → 5 cm wider
 constexpr int kMaxInfluences = 4;
+constexpr double kCorrectiveAlpha = 0.37;  // pose corrective strength (see pose_correctives)
 
 // ---- mesh -----------------------------------------------------------------------------------
 
@@ -436,7 +441,6 @@ ShapeDirs shape_directions(const Figure& fig, const at::Tensor& vertices, const 
 // d = −α · 4w(1−w) · sym(R − I) · r pushes that offset back out (α ≈ 0.4 restores it at 90°).
 at::Tensor pose_correctives(const Figure& fig, const at::Tensor& vertices,
                             const at::Tensor& weights) {
-  constexpr double kAlpha = 0.37;
   const int64_t V = vertices.size(0);
   const auto& J = fig.joints();
   const at::Tensor vd = vertices.to(at::kDouble).contiguous();
@@ -462,7 +466,7 @@ at::Tensor pose_correctives(const Figure& fig, const at::Tensor& vertices,
           const int64_t row = 9 * (j - 1) + 3 * m + n;
           for (int c = 0; c < 3; ++c) {
             const double value =
-                -kAlpha * s * 0.5 * ((c == m ? r[n] : 0.0) + (c == n ? r[m] : 0.0));
+                -kCorrectiveAlpha * s * 0.5 * ((c == m ? r[n] : 0.0) + (c == n ? r[m] : 0.0));
             if (value == 0) continue;
             rows.push_back(row);
             cols.push_back(3 * v + c);
@@ -536,6 +540,27 @@ LbsData generate(const BuiltinOptions& options) {
   return d;
 }
 
+uint64_t fingerprint(const BuiltinOptions& options) {
+  builtin_cache::Fingerprint fp;
+  fp.add(kGeneratorVersion);
+  fp.add(options.target_faces);
+  for (double c : {kGridSpacing, kStatureStep, kGirthStep, kShoulderStep, kHipStep,
+                   kCorrectiveAlpha, static_cast<double>(kMaxInfluences)}) {
+    fp.add(c);
+  }
+  const Figure fig;
+  for (const Vec3& j : fig.joints()) fp.add(&j, sizeof j);
+  for (const Primitive& p : fig.primitives()) {
+    for (double v : {p.a.x, p.a.y, p.a.z, p.b.x, p.b.y, p.b.z, p.ra, p.rb, p.radii.x, p.radii.y,
+                     p.radii.z, p.sizing, static_cast<double>(p.kind), static_cast<double>(p.bone),
+                     static_cast<double>(p.group)}) {
+      fp.add(v);
+    }
+  }
+  fp.add(fig.sole_height());
+  return fp.value();
+}
+
 }  // namespace
 
 BodyModel make_builtin_body(const BuiltinOptions& options) {
@@ -547,7 +572,16 @@ BodyModel make_builtin_body(const BuiltinOptions& options) {
   static std::map<int64_t, LbsData> cache;
   std::lock_guard<std::mutex> lock(mutex);
   auto it = cache.find(options.target_faces);
-  if (it == cache.end()) it = cache.emplace(options.target_faces, generate(options)).first;
+  if (it == cache.end()) {
+    const uint64_t key = fingerprint(options);
+    const std::filesystem::path file = builtin_cache::entry_path(options.target_faces, key);
+    LbsData data;
+    if (!builtin_cache::load(file, key, data)) {
+      data = generate(options);
+      builtin_cache::store(file, key, data);
+    }
+    it = cache.emplace(options.target_faces, std::move(data)).first;
+  }
   return BodyModel(it->second, "builtin");
 }
 
