@@ -29,7 +29,8 @@ struct BuiltinOptions {
   bool use_cache = true;         // false: generate afresh (for tests of determinism)
 };
 
-// Generated on first use and cached for the process (generation takes a few seconds).
+// Generated on first use (about 5 s of CPU) and cached for the process and on disk (see
+// builtin_cache.h: $DAMA_CACHE_DIR, else $XDG_CACHE_HOME/dama or ~/.cache/dama).
 BodyModel make_builtin_body(const BuiltinOptions& options = {});
 
 // Betas for the built-in body from physical quantities: stature in metres (the neutral body is
