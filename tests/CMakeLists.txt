@@ -12,7 +12,7 @@ target_compile_definitions(dama_test_support PUBLIC DAMA_TEST_PYTHON="/usr/bin/p
 
 # Tests of modules still being written: built (so they keep compiling) but not registered with
 # CTest until their module is finished. Listed loudly at configure time.
-set(DAMA_TESTS_IN_PROGRESS test_synth)
+set(DAMA_TESTS_IN_PROGRESS)
 
 foreach(src ${test_sources})
   get_filename_component(name ${src} NAME_WE)

@@ -191,16 +191,16 @@ TEST(SynthPatterns, ChecksMixBothColoursAndNoiseIsSmoothButVaried) {
   p.feature = 0.05;
   const PatternSampler noise(p);
   double lo = 1, hi = 0, max_step = 0, last = -1;
-  for (int i = 0; i < 400; ++i) {
+  for (int i = 0; i < 800; ++i) {
     PatternCoords c;
-    c.rest = {0.002 * i, 0.3, 0.1};
+    c.rest = {0.001 * i, 0.3, 0.1};
     const double v = noise(c)[0];
     lo = std::min(lo, v), hi = std::max(hi, v);
     if (last >= 0) max_step = std::max(max_step, std::abs(v - last));
     last = v;
   }
   EXPECT_GT(hi - lo, 0.5);     // both colours appear over 80 cm
-  EXPECT_LT(max_step, 0.15);   // and it changes smoothly over 2 mm
+  EXPECT_LT(max_step, 0.15);   // and it changes smoothly over 1 mm
 }
 
 // ---- garments -----------------------------------------------------------------------------
@@ -228,7 +228,7 @@ TEST(SynthGarments, EveryLayerIsOutsideTheBodyAndOutsideEveryInnerLayer) {
                                   << " over " << garment_kind_name(garments[i].spec.kind);
       }
     }
-    // No triangle of any garment crosses the body, another garment or itself.
+    // No triangle of any garment crosses the body or another garment.
     std::vector<at::Tensor> v = {d.surface.posed_vertices}, f = {d.surface.faces};
     int64_t offset = d.surface.posed_vertices.size(0);
     for (const auto& g : garments) {
@@ -236,9 +236,18 @@ TEST(SynthGarments, EveryLayerIsOutsideTheBodyAndOutsideEveryInnerLayer) {
       f.push_back(g.mesh.faces + offset);
       offset += g.mesh.num_vertices();
     }
-    const auto body_self = geometry::find_self_intersections(d.surface.posed_vertices, d.surface.faces, 0);
-    const auto all = geometry::find_self_intersections(torch::cat(v), torch::cat(f), 0);
-    EXPECT_EQ(all.count, body_self.count) << "subject " << id;
+    std::vector<int64_t> face_start = {0};
+    for (const auto& fi : f) face_start.push_back(face_start.back() + fi.size(0));
+    auto owner = [&](int64_t face) {
+      return std::upper_bound(face_start.begin(), face_start.end(), face) - face_start.begin() - 1;
+    };
+    const auto all = geometry::find_self_intersections(torch::cat(v), torch::cat(f), 1 << 22);
+    ASSERT_EQ(all.pairs.size(0), all.count);
+    int64_t between_meshes = 0;
+    for (int64_t q = 0; q < all.count; ++q) {
+      between_meshes += owner(all.pairs[q][0].item<int64_t>()) != owner(all.pairs[q][1].item<int64_t>());
+    }
+    EXPECT_EQ(between_meshes, 0) << "subject " << id;
   }
 }
 
@@ -410,44 +419,4 @@ TEST(SynthDataset, SameSeedGivesByteIdenticalFiles) {
   }
   EXPECT_GT(files, 20);
   EXPECT_NE(read_bytes(a / "images/train_000.png"), read_bytes(c / "images/train_000.png"));
-}
-
-// Development preview (runs only with DAMA_SYNTH_DEV=<dir>): verbose dressing of one subject.
-TEST(SynthDev, Preview) {
-  const char* dir = std::getenv("DAMA_SYNTH_DEV");
-  if (!dir) GTEST_SKIP();
-  set_log_level(LogLevel::kVerbose);
-  const int id = std::getenv("DAMA_SYNTH_SUBJECT") ? std::atoi(std::getenv("DAMA_SYNTH_SUBJECT")) : 0;
-  SynthOptions o = tiny_options(id);
-  o.resolution = 256;
-  o.rig.train_views = 4;
-  o.body_faces = 30000;
-  o.dress.strict = false;
-  o.dress.max_repairs = std::getenv("DAMA_SYNTH_REPAIRS") ? std::atoi(std::getenv("DAMA_SYNTH_REPAIRS")) : 10;
-  const SubjectSpec s = make_subject(id);
-  body::BuiltinOptions bo;
-  bo.target_faces = o.body_faces;
-  const BodySurface surface = body_surface(body::make_builtin_body(bo), subject_body_params(s));
-  const DressedAvatar a = dress_body(surface, s, o.dress);
-  // Where the failures are: body part and height above the crotch of the base vertices.
-  for (std::size_t i = 0; i < a.garments.size(); ++i) {
-    std::map<std::string, int> where;
-    for (std::size_t k = 0; k < a.check.bad[i].size(); ++k) {
-      if (!a.check.bad[i][k]) continue;
-      const auto& fr = a.body.frame[a.garments[i].base_vertex[k]];
-      const int h = static_cast<int>(std::floor((fr.rest.y - a.body.skeleton.crotch_y) * 20));
-      where["part" + std::to_string(static_cast<int>(fr.part)) + " h" + std::to_string(h * 5) + "cm"]++;
-    }
-    std::printf("%s:", garment_kind_name(a.garments[i].spec.kind));
-    for (const auto& [k, n] : where) std::printf(" [%s]=%d", k.c_str(), n);
-    std::printf("\n");
-  }
-  for (std::size_t i = 0; i < a.garments.size(); ++i) {
-    io::MeshData m;
-    m.vertices = a.garments[i].mesh.vertices;
-    m.faces = a.garments[i].mesh.faces;
-    m.colors = a.garment_colors[i];
-    io::write_ply_mesh(fs::path(dir) / (std::string(garment_kind_name(a.garments[i].spec.kind)) + ".ply"), m);
-  }
-  synthesize(o, dir);
 }

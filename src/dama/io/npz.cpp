@@ -135,6 +135,10 @@ void write_zip(const fs::path& tmp, const std::string& source,
       zip_source_free(src);
       fail("cannot add '" + name + "'");
     }
+    // A fixed timestamp (1980-01-02, the zip epoch) keeps archives byte-identical across runs.
+    if (zip_file_set_mtime(zip, static_cast<zip_uint64_t>(index), 315619200, 0) != 0) {
+      fail("cannot set the time of '" + name + "'");
+    }
     if (zip_set_file_compression(zip, index, compress ? ZIP_CM_DEFLATE : ZIP_CM_STORE, 0) != 0) {
       fail("cannot set compression of '" + name + "'");
     }

@@ -77,10 +77,11 @@ float edge(float ax, float ay, float bx, float by, float px, float py) {
   return (bx - ax) * (py - ay) - (by - ay) * (px - ax);
 }
 
-void rasterize_band(const std::vector<ScreenTriangle>& tris, int row_begin, int row_end,
-                    Visibility& vis) {
+// Rasterizes the triangles `band` (face ids in increasing order) into rows [row_begin, row_end).
+void rasterize_band(const std::vector<ScreenTriangle>& tris, const std::vector<std::int32_t>& band,
+                    int row_begin, int row_end, Visibility& vis) {
   const int w = vis.width;
-  for (std::size_t f = 0; f < tris.size(); ++f) {
+  for (const std::int32_t f : band) {
     const ScreenTriangle& t = tris[f];
     if (!t.valid || t.row_max < row_begin || t.row_min >= row_end) continue;
     const int r0 = std::max(t.row_min, row_begin), r1 = std::min(t.row_max, row_end - 1);
@@ -121,9 +122,17 @@ Visibility compute_visibility(const at::Tensor& vertices, const at::Tensor& face
                                       faces.size(0), cam, scale, vis.width, vis.height, near_plane);
   constexpr int kBandRows = 8;
   const int bands = (vis.height + kBandRows - 1) / kBandRows;
+  // Bin the triangles by band first, so each band only visits its own triangles.
+  std::vector<std::vector<std::int32_t>> band_faces(static_cast<std::size_t>(bands));
+  for (std::size_t f = 0; f < tris.size(); ++f) {
+    if (!tris[f].valid) continue;
+    for (int b = tris[f].row_min / kBandRows; b <= tris[f].row_max / kBandRows; ++b) {
+      band_faces[b].push_back(static_cast<std::int32_t>(f));
+    }
+  }
   at::parallel_for(0, bands, 1, [&](std::int64_t b0, std::int64_t b1) {
     for (std::int64_t b = b0; b < b1; ++b) {
-      rasterize_band(tris, static_cast<int>(b * kBandRows),
+      rasterize_band(tris, band_faces[b], static_cast<int>(b * kBandRows),
                      std::min(vis.height, static_cast<int>((b + 1) * kBandRows)), vis);
     }
   });

@@ -43,7 +43,7 @@ Rgb mix(const Rgb& a, const Rgb& b, double t) {
 }
 
 // Band indicator of a periodic coordinate, with edges softened over `soft` of a period.
-double band(double x, double period, double duty, double soft = 0.04) {
+double band(double x, double period, double duty, double soft = 0.1) {
   const double f = x / period - std::floor(x / period);
   return smoothstep(0, soft, f) * (1 - smoothstep(duty - soft, duty, f));
 }

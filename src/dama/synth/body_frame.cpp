@@ -186,6 +186,7 @@ BodyFrame make_body_frame(const BodySurface& body, int levels, int normal_smooth
     if (std::abs(p.x - pelvis.x) < 0.015 && p.y < pelvis.y && p.y > knee_y) crotch = std::min(crotch, p.y);
   }
   if (crotch < 1e300) sk.crotch_y = crotch;
+  sk.hip_y = 0.5 * (sk.at(kLeftHip).y + sk.at(kRightHip).y);
 
   // Per-vertex part and coordinates.
   const std::vector<std::vector<Vec3>> chains = {

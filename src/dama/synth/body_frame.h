@@ -54,7 +54,8 @@ struct Skeleton {
   std::vector<geometry::Vec3> joints;  // rest positions, SMPL-X order
   double upper_arm = 0, arm = 0;       // shoulder→elbow, shoulder→wrist (m), mean of both sides
   double thigh = 0, leg = 0;           // hip→knee, hip→ankle
-  double crotch_y = 0;                 // rest-pose height of the crotch
+  double crotch_y = 0;                 // rest-pose height of the crotch (where the legs part)
+  double hip_y = 0;                    // mean rest-pose height of the hip joints
   double top_y = 0, bottom_y = 0;      // rest-pose extent
   geometry::Vec3 at(int j) const { return joints[static_cast<std::size_t>(j)]; }
 };

@@ -3,6 +3,7 @@
 #include <ATen/ATen.h>
 
 #include <algorithm>
+#include <chrono>
 #include <cmath>
 
 #include "dama/core/error.h"
@@ -16,6 +17,40 @@ using geometry::Vec3;
 double smoothstep(double e0, double e1, double x) {
   const double t = std::clamp((x - e0) / (e1 - e0), 0.0, 1.0);
   return t * t * (3 - 2 * t);
+}
+
+// Stack compression per vertex from the clearance: min(1, use·c / max offset), then eroded and
+// smoothed so that the compression sets in gradually.
+std::vector<float> stack_scale(const BodyFrame& body, const std::vector<GarmentRegion>& regions,
+                               const std::vector<float>& clearance, double use) {
+  const int64_t V = body.num_vertices;
+  std::vector<float> scale(static_cast<std::size_t>(V), 1.f);
+  for (int64_t v = 0; v < V; ++v) {
+    float top = 0;
+    for (const auto& r : regions) {
+      if (r.vertex_in[v]) top = std::max(top, r.offset[v]);
+    }
+    if (top > 0) scale[v] = std::min(1.f, static_cast<float>(use) * clearance[v] / top);
+  }
+  std::vector<float> next(scale.size());
+  for (int it = 0; it < 2; ++it) {  // erode
+    for (int64_t v = 0; v < V; ++v) {
+      float m = scale[v];
+      for (int64_t k = body.adj_offsets[v]; k < body.adj_offsets[v + 1]; ++k) m = std::min(m, scale[body.adj[k]]);
+      next[v] = m;
+    }
+    scale.swap(next);
+  }
+  for (int it = 0; it < 3; ++it) {  // smooth, never above the eroded value
+    for (int64_t v = 0; v < V; ++v) {
+      double s = scale[v];
+      int n = 1;
+      for (int64_t k = body.adj_offsets[v]; k < body.adj_offsets[v + 1]; ++k) s += scale[body.adj[k]], ++n;
+      next[v] = std::min(scale[v], static_cast<float>(s / n));
+    }
+    scale.swap(next);
+  }
+  return scale;
 }
 
 // Raises a garment's offsets around flagged body vertices (and `rings` rings around them).
@@ -44,12 +79,12 @@ at::Tensor to_tensor(const std::vector<Rgb>& colors) {
   return t;
 }
 
-at::Tensor garment_colors(const BodyFrame& body, const GarmentMesh& g) {
+at::Tensor garment_colors(const BodyFrame& body, const GarmentRegion& region, const GarmentMesh& g) {
   const PatternSampler sampler(g.spec.pattern);
   std::vector<Rgb> colors(g.base_vertex.size());
   for (std::size_t i = 0; i < colors.size(); ++i) {
     const int64_t v = g.base_vertex[i];
-    colors[i] = sampler(pattern_coords(body, v, g.spec.kind));
+    colors[i] = sampler(pattern_coords(body, region, v));
     if (g.spec.kind == GarmentKind::kShoes) {
       // Soles and toe caps in the accent colour.
       const double sole = smoothstep(-0.45, -0.7, body.frame[v].rest_normal.y);
@@ -102,21 +137,42 @@ DressedAvatar dress_body(const BodySurface& body, const SubjectSpec& subject,
                          const DressOptions& options) {
   const std::string source = "subject " + std::to_string(subject.id);
   DressedAvatar out;
+  auto t0 = std::chrono::steady_clock::now();
+  auto lap = [&t0](const char* what) {
+    const auto t1 = std::chrono::steady_clock::now();
+    log_verbose("dress: ", what, " ", std::chrono::duration<double>(t1 - t0).count(), " s");
+    t0 = t1;
+  };
   out.body = make_body_frame(body, options.levels);
+  lap("body frame");
   BodyFrame& frame = out.body;
   out.body_vertices = frame.refined.vertices;
   out.body_faces = frame.refined.faces;
 
   std::vector<GarmentRegion> regions;
   for (const auto& spec : subject.garments) regions.push_back(make_region(frame, spec));
+  lap("regions");
   enforce_ordering(frame, regions, options.layer_gap, 3, options.bridge_iterations);
+  lap("ordering and bridging");
 
   const geometry::MeshDistance body_distance(body.posed_vertices, body.faces);
+  std::vector<std::uint8_t> needed(static_cast<std::size_t>(frame.num_vertices), 0);
+  for (const auto& r : regions) {
+    for (int64_t v = 0; v < frame.num_vertices; ++v) needed[v] |= r.vertex_in[v];
+  }
+  const std::vector<float> clearance =
+      normal_clearance(frame, body_distance, needed, options.max_clearance, 0.003);
+  const std::vector<float> scale = stack_scale(frame, regions, clearance, options.clearance_use);
+  lap("clearance");
   for (int round = 0;; ++round) {
     out.garments.clear();
-    for (const auto& r : regions) out.garments.push_back(build_garment_mesh(frame, body_distance, r));
+    for (const auto& r : regions) {
+      out.garments.push_back(build_garment_mesh(frame, body_distance, r, scale, options.projection_iterations));
+    }
+    lap("garment meshes");
     out.check = check_layering(frame, body_distance, body.posed_vertices, body.faces, out.garments,
                                options.min_gap);
+    lap("checks");
     log_verbose(source, " layering round ", round, ": ", out.check.summary());
     if (out.check.ok()) {
       out.repairs = round;
@@ -146,7 +202,9 @@ DressedAvatar dress_body(const BodySurface& body, const SubjectSpec& subject,
     for (int64_t f = 0; f < frame.num_faces; ++f) out.covered[f] |= r.face_in[f];
   }
   out.body_colors = skin_colors(frame, subject);
-  for (const auto& g : out.garments) out.garment_colors.push_back(garment_colors(frame, g));
+  for (std::size_t i = 0; i < out.garments.size(); ++i) {
+    out.garment_colors.push_back(garment_colors(frame, regions[i], out.garments[i]));
+  }
   return out;
 }
 

@@ -16,6 +16,9 @@ struct DressOptions {
   double layer_gap = 0.004;     // m, offset added per layer over an inner layer (before compression)
   double min_gap = 0.001;       // m, clearance every check must show
   int bridge_iterations = 20;   // rounds of concavity bridging per garment
+  double clearance_use = 0.8;   // fraction of the free clearance along a normal ray a stack may use
+  double max_clearance = 0.08;  // m, longest ray examined
+  int projection_iterations = 0;  // projections onto the body distance level sets (0: on the ray)
   double repair_raise = 0.002;  // m, offset added around flagged vertices per repair round
   int max_repairs = 10;         // repair rounds after a failed check
   bool strict = true;           // false: keep the last attempt (with a warning) instead of throwing

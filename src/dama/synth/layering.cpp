@@ -5,6 +5,7 @@
 #include <algorithm>
 #include <cmath>
 #include <map>
+#include <memory>
 #include <sstream>
 
 #include "dama/geometry/mesh_checks.h"
@@ -49,6 +50,21 @@ void dilate_max(const BodyFrame& body, std::vector<float>& value, std::vector<st
     value.swap(next);
     in.swap(next_in);
   }
+}
+
+std::pair<Vec3, Vec3> bounds(const at::Tensor& points) {
+  const at::Tensor p = points.to(at::kDouble);
+  const at::Tensor lo = std::get<0>(p.min(0)), hi = std::get<0>(p.max(0));
+  return {{lo[0].item<double>(), lo[1].item<double>(), lo[2].item<double>()},
+          {hi[0].item<double>(), hi[1].item<double>(), hi[2].item<double>()}};
+}
+
+// Lower bound of the distance between any points of two boxes (0 when they overlap).
+double box_separation(Vec3 alo, Vec3 ahi, Vec3 blo, Vec3 bhi) {
+  const double dx = std::max({0.0, alo.x - bhi.x, blo.x - ahi.x});
+  const double dy = std::max({0.0, alo.y - bhi.y, blo.y - ahi.y});
+  const double dz = std::max({0.0, alo.z - bhi.z, blo.z - ahi.z});
+  return std::sqrt(dx * dx + dy * dy + dz * dz);
 }
 
 }  // namespace
@@ -96,8 +112,54 @@ void enforce_ordering(const BodyFrame& body, std::vector<GarmentRegion>& regions
   }
 }
 
+std::vector<float> normal_clearance(const BodyFrame& body, const geometry::MeshDistance& distance,
+                                    const std::vector<std::uint8_t>& needed, double max_length,
+                                    double step) {
+  // Marched at the vertices of the unrefined body; a refined vertex takes the smaller value of
+  // its two parents (conservative). Parents of refined vertices are needed too.
+  const int64_t coarse = body.refined.num_old_vertices;
+  const at::Tensor parents = body.refined.vertex_parents.contiguous();
+  const int64_t* par = parents.data_ptr<int64_t>();
+  std::vector<std::uint8_t> march(static_cast<std::size_t>(body.num_vertices), 0);
+  for (int64_t v = 0; v < body.num_vertices; ++v) {
+    if (!needed[v]) continue;
+    march[par[2 * v]] = march[par[2 * v + 1]] = 1;
+  }
+  std::vector<int64_t> active;
+  for (int64_t v = 0; v < coarse; ++v) {
+    if (march[v]) active.push_back(v);
+  }
+  std::vector<float> clearance(static_cast<std::size_t>(body.num_vertices), 0.f);
+  for (int64_t v : active) clearance[v] = static_cast<float>(max_length);
+  std::vector<double> last(active.size(), 0.0);
+  for (double s = step; s <= max_length + 1e-9 && !active.empty(); s += step) {
+    std::vector<Vec3> q(active.size());
+    for (std::size_t i = 0; i < active.size(); ++i) {
+      q[i] = body.posed[active[i]] + s * body.normal[active[i]];
+    }
+    const std::vector<double> d = to_vector(distance.distance(points_tensor(q)));
+    std::vector<int64_t> still;
+    std::vector<double> still_last;
+    for (std::size_t i = 0; i < active.size(); ++i) {
+      if (d[i] + 1e-5 < last[i]) {
+        clearance[active[i]] = static_cast<float>(s - step);  // the ray turned towards the body
+      } else {
+        still.push_back(active[i]);
+        still_last.push_back(d[i]);
+      }
+    }
+    active.swap(still);
+    last.swap(still_last);
+  }
+  for (int64_t v = coarse; v < body.num_vertices; ++v) {
+    if (needed[v]) clearance[v] = std::min(clearance[par[2 * v]], clearance[par[2 * v + 1]]);
+  }
+  return clearance;
+}
+
 GarmentMesh build_garment_mesh(const BodyFrame& body, const geometry::MeshDistance& body_distance,
-                               const GarmentRegion& region, int projection_iterations) {
+                               const GarmentRegion& region, const std::vector<float>& scale,
+                               int projection_iterations) {
   GarmentMesh g;
   g.spec = region.spec;
   std::vector<int64_t> local(static_cast<std::size_t>(body.num_vertices), -1);
@@ -111,8 +173,9 @@ GarmentMesh build_garment_mesh(const BodyFrame& body, const geometry::MeshDistan
   g.offset.resize(static_cast<std::size_t>(Vg));
   for (int64_t i = 0; i < Vg; ++i) {
     const int64_t v = g.base_vertex[i];
-    g.offset[i] = region.offset[v];
-    p[i] = body.posed[v] + static_cast<double>(g.offset[i]) * body.normal[v];
+    g.offset[i] = region.offset[v] * (scale.empty() ? 1.f : scale[v]);
+    g.base_point.push_back(region.base_point(body, v));
+    p[i] = g.base_point.back() + static_cast<double>(g.offset[i]) * region.base_normal(body, v);
   }
   // Projection onto the level sets: p ← c + d·(outward unit vector from the closest point c).
   for (int it = 0; it < projection_iterations; ++it) {
@@ -125,7 +188,7 @@ GarmentMesh build_garment_mesh(const BodyFrame& body, const geometry::MeshDistan
       Vec3 dir = p[i] - ci;
       const double len = geometry::norm(dir);
       if (len < 1e-7) {
-        dir = body.normal[g.base_vertex[i]];
+        dir = region.base_normal(body, g.base_vertex[i]);
       } else {
         dir = (sd[i] < 0 ? -1.0 / len : 1.0 / len) * dir;
       }
@@ -156,7 +219,7 @@ geometry::TriMesh garment_shell(const BodyFrame& body, const GarmentMesh& garmen
   at::Tensor base = at::empty({Vg, 3}, at::kFloat);
   float* pb = base.data_ptr<float>();
   for (int64_t i = 0; i < Vg; ++i) {
-    const Vec3 p = body.posed[garment.base_vertex[i]];
+    const Vec3 p = garment.base_point[i];
     pb[3 * i] = static_cast<float>(p.x);
     pb[3 * i + 1] = static_cast<float>(p.y);
     pb[3 * i + 2] = static_cast<float>(p.z);
@@ -242,13 +305,22 @@ LayeringCheck check_layering(const BodyFrame& body, const geometry::MeshDistance
   std::vector<std::vector<LayeringCheck::Pair>> pair(G, std::vector<LayeringCheck::Pair>(G));
   for (std::size_t i = 0; i < G; ++i) {
     const geometry::TriMesh shell = garment_shell(body, garments[i]);
-    const geometry::MeshDistance shell_distance(shell.vertices, shell.faces);
+    const auto [shell_lo, shell_hi] = bounds(shell.vertices);
+    std::unique_ptr<geometry::MeshDistance> shell_distance;
     for (std::size_t j = i + 1; j < G; ++j) {
-      const std::vector<double> sd =
-          to_vector(shell_distance.signed_distance(garments[j].mesh.vertices));
       LayeringCheck::Pair& p = pair[i][j];
       p.inner = garment_kind_name(garments[i].spec.kind);
       p.outer = garment_kind_name(garments[j].spec.kind);
+      // Boxes further apart than the gap: every vertex is clear, no distances needed.
+      const auto [lo, hi] = bounds(garments[j].mesh.vertices);
+      const double separation = box_separation(shell_lo, shell_hi, lo, hi);
+      if (separation >= min_gap) {
+        p.min_distance = separation;
+        continue;
+      }
+      if (!shell_distance) shell_distance = std::make_unique<geometry::MeshDistance>(shell.vertices, shell.faces);
+      const std::vector<double> sd =
+          to_vector(shell_distance->signed_distance(garments[j].mesh.vertices));
       p.min_distance = sd.empty() ? 0 : *std::min_element(sd.begin(), sd.end());
       for (std::size_t k = 0; k < sd.size(); ++k) {
         if (sd[k] < min_gap) ++p.too_close, check.bad[j][k] = 1;

@@ -25,6 +25,7 @@ struct GarmentMesh {
   GarmentSpec spec;
   geometry::TriMesh mesh;            // posed: vertices (Vg,3) float32, faces (Fg,3) int64
   std::vector<int64_t> base_vertex;  // (Vg) refined body vertex each vertex comes from
+  std::vector<geometry::Vec3> base_point;  // (Vg) the body point under it (snapped boundaries)
   std::vector<int64_t> base_face;    // (Fg) refined body face under each face
   std::vector<float> offset;         // (Vg) distance to the body it was placed at (m)
   int label() const { return spec.label(); }
@@ -42,10 +43,19 @@ void bridge_concavities(const BodyFrame& body, GarmentRegion& region, int iterat
 void enforce_ordering(const BodyFrame& body, std::vector<GarmentRegion>& regions, double gap,
                       int rings = 3, int bridge_iterations = 20);
 
-// The garment mesh of a region: vertices on the body distance level sets of their offsets.
-// body_distance: exact distance to the posed body.
+// Free clearance along the normal field at each needed vertex (0 elsewhere): the ray length
+// t ≤ max_length (stepping by `step`) after which the distance to the body starts to decrease,
+// i.e. the ray has passed the middle between this body part and another one.
+std::vector<float> normal_clearance(const BodyFrame& body, const geometry::MeshDistance& distance,
+                                    const std::vector<std::uint8_t>& needed, double max_length,
+                                    double step);
+
+// The garment mesh of a region: vertex v at x + d·n, d = offset·scale[x] (scale empty: 1), then
+// `projection_iterations` projections onto the body distance level set of d (0: stay on the
+// normal ray). body_distance: exact distance to the posed body.
 GarmentMesh build_garment_mesh(const BodyFrame& body, const geometry::MeshDistance& body_distance,
-                               const GarmentRegion& region, int projection_iterations = 4);
+                               const GarmentRegion& region, const std::vector<float>& scale,
+                               int projection_iterations = 0);
 
 // The closed "occupied shell" of a garment: its surface, the body patch under it (reversed) and a
 // wall along its boundary, so that points between the body and the garment are inside.
@@ -62,6 +72,7 @@ struct LayeringCheck {
   struct Pair {
     std::string inner, outer;
     double min_distance = 0;  // min signed distance of the outer's vertices to the inner's shell
+                              // (or a lower bound of it when their bounding boxes are apart)
     int64_t too_close = 0;
     int64_t crossings = 0;    // triangle pairs of the two garments that cross
   };

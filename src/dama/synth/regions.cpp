@@ -44,13 +44,13 @@ Cuts make_cuts(const BodyFrame& body, const GarmentSpec& g) {
   switch (g.kind) {
     case GarmentKind::kTShirt:
     case GarmentKind::kLongSleeve:
-      c.hem_y = sk.crotch_y + g.hem;
+      c.hem_y = std::max(sk.crotch_y + 0.07, sk.hip_y + g.hem);
       c.sleeve = g.kind == GarmentKind::kTShirt ? g.length * sk.upper_arm : g.length * sk.arm;
       c.neck_back = c.neck.y + 0.015;
       c.neck_front = c.neck.y - 0.045;
       break;
     case GarmentKind::kJacket:
-      c.hem_y = sk.crotch_y + g.hem;
+      c.hem_y = std::max(sk.crotch_y + 0.07, sk.hip_y + g.hem);
       c.sleeve = g.length * sk.arm;
       c.neck_back = c.neck.y + 0.04;
       c.neck_front = c.neck.y - 0.02;
@@ -99,7 +99,7 @@ double inclusion(const GarmentSpec& g, const Cuts& c, const VertexFrame& fr, con
       } else {
         m = std::min(p.y - c.hem_y, neckline(c, p) - p.y);
       }
-      if (g.kind == GarmentKind::kJacket && g.open_front && is_trunk(fr.part)) {
+      if (g.kind == GarmentKind::kJacket && g.open_front && !is_arm(fr.part)) {
         // Front opening, widening towards the collar (lapels).
         const double dz = p.z - c.pelvis.z;
         if (dz > 0) {
@@ -183,6 +183,20 @@ double intended_offset(const GarmentSpec& g, const Cuts& c, const VertexFrame& f
 }
 
 }  // namespace
+
+geometry::Vec3 GarmentRegion::base_point(const BodyFrame& body, int64_t v) const {
+  const int64_t u = snap_to.empty() ? -1 : snap_to[v];
+  if (u < 0) return body.posed[v];
+  const double t = snap_t[v];
+  return (1 - t) * body.posed[v] + t * body.posed[u];
+}
+
+geometry::Vec3 GarmentRegion::base_normal(const BodyFrame& body, int64_t v) const {
+  const int64_t u = snap_to.empty() ? -1 : snap_to[v];
+  if (u < 0) return body.normal[v];
+  const double t = snap_t[v];
+  return geometry::normalized((1 - t) * body.normal[v] + t * body.normal[u]);
+}
 
 int64_t GarmentRegion::num_faces() const {
   return std::count(face_in.begin(), face_in.end(), std::uint8_t{1});
@@ -319,6 +333,75 @@ PatternCoords pattern_coords(const BodyFrame& body, int64_t v, GarmentKind kind)
   return c;
 }
 
+PatternCoords pattern_coords(const BodyFrame& body, const GarmentRegion& region, int64_t v) {
+  PatternCoords c = pattern_coords(body, v, region.spec.kind);
+  const int64_t u = region.snap_to.empty() ? -1 : region.snap_to[v];
+  if (u < 0) return c;
+  const PatternCoords cu = pattern_coords(body, u, region.spec.kind);
+  const double t = region.snap_t[v];
+  c.rest = (1 - t) * c.rest + t * cu.rest;
+  c.along = (1 - t) * c.along + t * cu.along;
+  if (std::abs(cu.around - c.around) < 0.5) c.around = (1 - t) * c.around + t * cu.around;
+  return c;
+}
+
+namespace {
+
+// Slides region boundary vertices along one body edge to the zero crossing of the inclusion
+// margin, so that hems, cuffs and necklines follow the cut line instead of face edges. Moves
+// that would fold a face are undone.
+void snap_boundary(const BodyFrame& body, GarmentRegion& r, const std::vector<double>& margin) {
+  const int64_t V = body.num_vertices;
+  r.snap_to.assign(static_cast<std::size_t>(V), -1);
+  r.snap_t.assign(static_cast<std::size_t>(V), 0.f);
+  constexpr double kMaxSlide = 0.6;
+  for (int64_t v = 0; v < V; ++v) {
+    if (!r.vertex_in[v]) continue;
+    bool boundary = false;
+    for (int64_t k = body.vf_offsets[v]; k < body.vf_offsets[v + 1]; ++k) boundary |= !r.face_in[body.vf[k]];
+    if (!boundary) continue;
+    const bool inside = margin[v] >= 0;
+    double best_t = 2;
+    int64_t best_u = -1;
+    for (int64_t k = body.adj_offsets[v]; k < body.adj_offsets[v + 1]; ++k) {
+      const int64_t u = body.adj[k];
+      if (inside == (margin[u] >= 0)) continue;
+      // Inside vertices only slide outwards over edges leaving the region (not along it).
+      if (inside && r.vertex_in[u]) {
+        bool shared_region_face = false;
+        for (int64_t q = body.vf_offsets[v]; q < body.vf_offsets[v + 1]; ++q) {
+          const auto& f = body.faces[body.vf[q]];
+          if (r.face_in[body.vf[q]] && (f[0] == u || f[1] == u || f[2] == u)) shared_region_face = true;
+        }
+        if (shared_region_face) continue;
+      }
+      const double t = margin[v] / (margin[v] - margin[u]);
+      if (t < best_t) best_t = t, best_u = u;
+    }
+    if (best_u < 0 || best_t < 1e-3) continue;
+    r.snap_to[v] = best_u;
+    r.snap_t[v] = static_cast<float>(std::min(best_t, kMaxSlide));
+  }
+  // Undo snaps that turn a region face over or squash it.
+  for (int pass = 0; pass < 3; ++pass) {
+    bool undone = false;
+    for (int64_t f = 0; f < body.num_faces; ++f) {
+      if (!r.face_in[f]) continue;
+      const auto& t = body.faces[f];
+      if (r.snap_to[t[0]] < 0 && r.snap_to[t[1]] < 0 && r.snap_to[t[2]] < 0) continue;
+      const Vec3 a0 = body.posed[t[0]], b0 = body.posed[t[1]], c0 = body.posed[t[2]];
+      const Vec3 a = r.base_point(body, t[0]), b = r.base_point(body, t[1]), c = r.base_point(body, t[2]);
+      const Vec3 n0 = geometry::cross(b0 - a0, c0 - a0), n = geometry::cross(b - a, c - a);
+      if (geometry::dot(n, n0) > 0.2 * geometry::dot(n0, n0)) continue;
+      for (int64_t k : t) r.snap_to[k] = -1;
+      undone = true;
+    }
+    if (!undone) break;
+  }
+}
+
+}  // namespace
+
 GarmentRegion make_region(const BodyFrame& body, const GarmentSpec& spec) {
   GarmentRegion r;
   r.spec = spec;
@@ -335,6 +418,7 @@ GarmentRegion make_region(const BodyFrame& body, const GarmentSpec& spec) {
   require(r.num_faces() > 0, "synth",
           std::string("the ") + garment_kind_name(spec.kind) + " region on the body is empty");
   r.vertex_in = region_vertices(body, r.face_in);
+  snap_boundary(body, r, margin);
   const GradientNoise noise(spec.pattern.seed ^ 0x9e3779b97f4a7c15ull);
   r.offset.assign(V, 0.f);
   for (std::size_t v = 0; v < V; ++v) {

@@ -96,13 +96,13 @@ GarmentSpec make_garment(GarmentKind kind, PatternKind pattern, ColorPicker& col
       g.offset = rng.uniform(0.006, 0.009);
       g.looseness = rng.uniform(0.008, 0.02);
       g.length = rng.uniform(0.3, 0.5);  // sleeve: fraction of the upper arm
-      g.hem = rng.uniform(0.04, 0.1);
+      g.hem = rng.uniform(-0.05, 0.04);
       break;
     case GarmentKind::kLongSleeve:
       g.offset = rng.uniform(0.005, 0.008);
       g.looseness = rng.uniform(0.006, 0.015);
       g.length = rng.uniform(0.9, 0.96);  // sleeve: fraction of shoulder → wrist
-      g.hem = rng.uniform(0.04, 0.1);
+      g.hem = rng.uniform(-0.05, 0.04);
       break;
     case GarmentKind::kTrousers:
       g.offset = rng.uniform(0.005, 0.008);
@@ -120,7 +120,7 @@ GarmentSpec make_garment(GarmentKind kind, PatternKind pattern, ColorPicker& col
       g.offset = rng.uniform(0.02, 0.028);
       g.looseness = rng.uniform(0.01, 0.02);
       g.length = rng.uniform(0.95, 0.99);  // sleeve: fraction of shoulder → wrist
-      g.hem = rng.uniform(0.02, 0.06);
+      g.hem = rng.uniform(-0.08, -0.02);
       g.wrinkle = rng.uniform(0.004, 0.007);
       break;
     case GarmentKind::kShoes:

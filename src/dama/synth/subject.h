@@ -23,7 +23,7 @@ struct GarmentSpec {
   double wrinkle = 0.004;     // metres, wrinkle amplitude
   double wrinkle_scale = 0.05;  // metres, wrinkle feature size
   double length = 1.0;        // kind-specific: sleeve/leg coverage fraction, shoe height, hair length
-  double hem = 0.06;          // upper, outer: hem height above the crotch; lower: waist above the pelvis joint
+  double hem = 0.0;           // upper, outer: hem height above the hip joints; lower: waist above the pelvis joint
   bool open_front = false;    // jackets
 
   int label() const { return garment_label(kind); }

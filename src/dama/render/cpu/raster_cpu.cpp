@@ -39,8 +39,6 @@ void parallel_dynamic(int64_t count, const MakeWorker& make_worker, const Task& 
 
 struct TileBounds {
   int x0, y0, x1, y1;  // inclusive pixel bounds
-  int width() const { return x1 - x0 + 1; }
-  int pixels() const { return (x1 - x0 + 1) * (y1 - y0 + 1); }
 };
 
 TileBounds tile_bounds(const TileGrid& grid, int64_t tile) {
@@ -148,6 +146,7 @@ DAMA_LANES_INLINE void forward_tile(const ProjectedSplat<S>* projected, const S*
   const int32_t begin = tile_offset[tile];
   const int32_t end = tile_offset[tile + 1];
   int64_t evaluations = 0;
+  const bool count_evaluations = out.tile_evaluations != nullptr;
   const V lanes = lane_index<P>();
   for (int32_t pos = begin; pos < end && active > 0; ++pos) {
     const int32_t id = tile_splats[pos];
@@ -167,7 +166,7 @@ DAMA_LANES_INLINE void forward_tile(const ProjectedSplat<S>* projected, const S*
         const M in_rect = (lanes + S(j0)) < S(len);
         const V done = load<P>(&st.done[q]);
         const M live = in_rect & (e.alpha > S(0)) & (done == S(0));
-        evaluations += count_lanes<P>(in_rect & (done == S(0)));
+        if (count_evaluations) evaluations += count_lanes<P>(in_rect & (done == S(0)));
         const V t = load<P>(&st.T[q]);
         const V next = t * (S(1) - e.alpha);
         const M stop = live & (next < S(kMinTransmittance));
@@ -224,7 +223,7 @@ struct BackwardScratch {
   int P, G, stride;
   std::vector<S> T, s_dot, final_T, g_alpha, g_depth, g_normals, g_features;
   std::vector<Int> last;
-  std::vector<S> q, w;
+  std::vector<S> w;
   std::vector<S> acc;
   BackwardScratch(int tile_size, int channels)
       : P(tile_size * tile_size),
@@ -238,7 +237,6 @@ struct BackwardScratch {
         g_normals(static_cast<size_t>(3) * P + kMaxLanes),
         g_features(static_cast<size_t>(channels) * P + kMaxLanes),
         last(P + kMaxLanes),
-        q(stride),
         w(stride),
         acc(static_cast<size_t>(G) * stride) {}
 };
