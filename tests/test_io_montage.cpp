@@ -25,11 +25,11 @@ TEST(Montage, GridPlacesCellsRowMajorWithGaps) {
   const at::Tensor m = io::tile_images({a, b, c}, 2, 1.0, 1, 1.f);
   // Cells are 4×4 (the largest image), 2 columns, 2 rows, 1 pixel gaps.
   ASSERT_EQ(m.sizes(), (std::vector<int64_t>{9, 9, 3}));
-  EXPECT_FLOAT_EQ(m[1][1][0].item<float>(), 0.f);     // a, centred in cell (0,0)
-  EXPECT_FLOAT_EQ(m[0][0][0].item<float>(), 1.f);     // background around it
-  EXPECT_FLOAT_EQ(m[4][4][0].item<float>(), 1.f);     // gap
-  EXPECT_FLOAT_EQ(m[1][6][2].item<float>(), 0.5f);    // grey b repeated over RGB
-  EXPECT_FLOAT_EQ(m[5][0][1].item<float>(), 0.25f);   // c, alpha dropped
+  EXPECT_FLOAT_EQ(m[1][1][0].item<float>(), 0.f);    // a, centred in cell (0,0)
+  EXPECT_FLOAT_EQ(m[0][0][0].item<float>(), 1.f);    // background around it
+  EXPECT_FLOAT_EQ(m[4][4][0].item<float>(), 1.f);    // gap
+  EXPECT_FLOAT_EQ(m[1][6][2].item<float>(), 0.5f);   // grey b repeated over RGB
+  EXPECT_FLOAT_EQ(m[5][0][1].item<float>(), 0.25f);  // c, alpha dropped
   const at::Tensor half = io::tile_images({c}, 1, 0.5);
   ASSERT_EQ(half.sizes(), (std::vector<int64_t>{2, 2, 3}));
   EXPECT_FLOAT_EQ(half[1][1][0].item<float>(), 0.25f);

@@ -199,8 +199,8 @@ TEST(SynthPatterns, ChecksMixBothColoursAndNoiseIsSmoothButVaried) {
     if (last >= 0) max_step = std::max(max_step, std::abs(v - last));
     last = v;
   }
-  EXPECT_GT(hi - lo, 0.5);     // both colours appear over 80 cm
-  EXPECT_LT(max_step, 0.15);   // and it changes smoothly over 1 mm
+  EXPECT_GT(hi - lo, 0.5);    // both colours appear over 80 cm
+  EXPECT_LT(max_step, 0.15);  // and it changes smoothly over 1 mm
 }
 
 // ---- garments -----------------------------------------------------------------------------
@@ -224,8 +224,9 @@ TEST(SynthGarments, EveryLayerIsOutsideTheBodyAndOutsideEveryInnerLayer) {
       const geometry::MeshDistance inner(shell.vertices, shell.faces);
       for (std::size_t j = i + 1; j < garments.size(); ++j) {
         const double min_sd = inner.signed_distance(garments[j].mesh.vertices).min().item<double>();
-        EXPECT_GT(min_sd, 0.0005) << "subject " << id << ": " << garment_kind_name(garments[j].spec.kind)
-                                  << " over " << garment_kind_name(garments[i].spec.kind);
+        EXPECT_GT(min_sd, 0.0005) << "subject " << id << ": "
+                                  << garment_kind_name(garments[j].spec.kind) << " over "
+                                  << garment_kind_name(garments[i].spec.kind);
       }
     }
     // No triangle of any garment crosses the body or another garment.
@@ -245,7 +246,8 @@ TEST(SynthGarments, EveryLayerIsOutsideTheBodyAndOutsideEveryInnerLayer) {
     ASSERT_EQ(all.pairs.size(0), all.count);
     int64_t between_meshes = 0;
     for (int64_t q = 0; q < all.count; ++q) {
-      between_meshes += owner(all.pairs[q][0].item<int64_t>()) != owner(all.pairs[q][1].item<int64_t>());
+      between_meshes +=
+          owner(all.pairs[q][0].item<int64_t>()) != owner(all.pairs[q][1].item<int64_t>());
     }
     EXPECT_EQ(between_meshes, 0) << "subject " << id;
   }
@@ -263,7 +265,8 @@ TEST(SynthGarments, OuterLayersSitAboveInnerOnesWithAClearGap) {
   ASSERT_TRUE(upper && outer);
   // On shared body vertices (same normal ray) the jacket is further out, by millimetres.
   std::map<int64_t, float> upper_offset;
-  for (std::size_t i = 0; i < upper->base_vertex.size(); ++i) upper_offset[upper->base_vertex[i]] = upper->offset[i];
+  for (std::size_t i = 0; i < upper->base_vertex.size(); ++i)
+    upper_offset[upper->base_vertex[i]] = upper->offset[i];
   int shared = 0, ordered = 0;
   std::vector<float> gaps;
   for (std::size_t i = 0; i < outer->base_vertex.size(); ++i) {
@@ -348,11 +351,13 @@ TEST(SynthRender, LabelsAreTheLabelOfTheFrontMostSurface) {
     for (int r = 3; r < 96; r += 7) {
       for (int c = 3; c < 96; c += 7) {
         const geometry::Vec3 o = view.camera.centre();
-        const geometry::Vec3 dir = geometry::normalized(view.camera.unproject(c + 0.5, r + 0.5, 1.0) - o);
+        const geometry::Vec3 dir =
+            geometry::normalized(view.camera.unproject(c + 0.5, r + 0.5, 1.0) - o);
         double best = 1e300;
         int label = 0;
         for (int64_t f = 0; f < F.size(0); ++f) {
-          const double t = ray_triangle(o, dir, vert(pf[3 * f]), vert(pf[3 * f + 1]), vert(pf[3 * f + 2]));
+          const double t =
+              ray_triangle(o, dir, vert(pf[3 * f]), vert(pf[3 * f + 1]), vert(pf[3 * f + 2]));
           if (t > 0 && t < best) best = t, label = static_cast<int>(L[f].item<int64_t>());
         }
         ++checked;
@@ -363,7 +368,8 @@ TEST(SynthRender, LabelsAreTheLabelOfTheFrontMostSurface) {
     EXPECT_GE(agree, checked - 2) << view.camera.name;  // edge-on ties may differ
   }
   // The views show background, skin, hair, shoes and all three clothing layers.
-  for (int l : {kBackground, kSkin, kHair, kShoes, kUpper, kLower, kOuter}) EXPECT_GT(seen[l], 0) << label_name(l);
+  for (int l : {kBackground, kSkin, kHair, kShoes, kUpper, kLower, kOuter})
+    EXPECT_GT(seen[l], 0) << label_name(l);
 }
 
 // ---- dataset ------------------------------------------------------------------------------

@@ -37,7 +37,8 @@ void run(const Options& o) {
 
 void setup(CLI::App& app) {
   auto o = std::make_shared<Options>();
-  app.add_option("images", o->inputs, "images in row-major order; label masks are drawn in label colours")
+  app.add_option("images", o->inputs,
+                 "images in row-major order; label masks are drawn in label colours")
       ->required();
   app.add_option("--out", o->out, "output PNG")->required();
   app.add_option("--cols", o->cols, "columns (default 4)");

@@ -160,13 +160,13 @@ model::BodyRig make_rig(const BodyReference& ref, const std::string& source) {
 void restack(LayeredAvatar& avatar, const model::AnchorSurface& surface) {
   at::NoGradGuard no_grad;
   const std::int64_t nf = surface.faces.size(0);
-  auto top = at::zeros({nf}, surface.vertices.options());  // largest total offset so far, per face
+  at::Tensor top = at::zeros({nf}, at::kFloat);  // largest total offset so far, per face
   for (auto& layer : avatar.layers) {
     auto& g = layer.gaussians;
     if (g.size() == 0) continue;
     g.offset_base = top.index_select(0, g.face_id).clone();
     const auto total = model::offsets(g, surface);
-    top = top.scatter_reduce(0, g.face_id, total, "amax", /*include_self=*/true);
+    model::raise_face_maximum(top, g.face_id, total);
   }
 }
 

@@ -21,7 +21,8 @@ at::Tensor colorize_labels(const at::Tensor& labels) {
     const auto c = label_color(id);
     for (int k = 0; k < 3; ++k) palette[id][k] = c[k] / 255.f;
   }
-  return palette.index_select(0, labels.reshape({-1}).to(at::kLong)).reshape({labels.size(0), labels.size(1), 3});
+  return palette.index_select(0, labels.reshape({-1}).to(at::kLong))
+      .reshape({labels.size(0), labels.size(1), 3});
 }
 
 namespace {
@@ -50,7 +51,8 @@ at::Tensor rescale(const at::Tensor& rgb, double scale) {
 at::Tensor tile_images(const std::vector<at::Tensor>& images, int cols, double scale, int gap,
                        float background) {
   require(!images.empty(), "tile_images", "no images");
-  require(cols >= 1 && scale > 0 && gap >= 0, "tile_images", "cols ≥ 1, scale > 0 and gap ≥ 0 needed");
+  require(cols >= 1 && scale > 0 && gap >= 0, "tile_images",
+          "cols ≥ 1, scale > 0 and gap ≥ 0 needed");
   std::vector<at::Tensor> cells;
   int64_t cell_h = 0, cell_w = 0;
   for (const auto& im : images) {
@@ -60,7 +62,8 @@ at::Tensor tile_images(const std::vector<at::Tensor>& images, int cols, double s
   }
   const int64_t n = static_cast<int64_t>(cells.size());
   const int64_t c = std::min<int64_t>(cols, n), rows = (n + cols - 1) / cols;
-  at::Tensor out = at::full({rows * cell_h + (rows - 1) * gap, c * cell_w + (c - 1) * gap, 3}, background);
+  at::Tensor out =
+      at::full({rows * cell_h + (rows - 1) * gap, c * cell_w + (c - 1) * gap, 3}, background);
   for (int64_t i = 0; i < n; ++i) {
     const at::Tensor& cell = cells[static_cast<std::size_t>(i)];
     const int64_t y = (i / cols) * (cell_h + gap) + (cell_h - cell.size(0)) / 2;

@@ -2,6 +2,8 @@
 
 #include <ATen/ATen.h>
 
+#include <algorithm>
+
 #include "dama/core/error.h"
 #include "dama/geometry/rotation.h"
 
@@ -94,6 +96,24 @@ at::Tensor rotations(const AnchoredGaussians& g, const AnchorSurface& s) {
 
 GaussianGeometry to_world(const AnchoredGaussians& g, const AnchorSurface& s) {
   return {means(g, s), rotations(g, s), at::exp(g.log_scale), at::sigmoid(g.opacity_logit)};
+}
+
+at::Tensor& raise_face_maximum(at::Tensor& top, const at::Tensor& face_id,
+                               const at::Tensor& values) {
+  require(top.scalar_type() == at::kFloat && top.is_contiguous(), "raise_face_maximum",
+          "top must be a contiguous float32 tensor");
+  const at::Tensor ids = face_id.to(at::kLong).contiguous();
+  const at::Tensor v = values.detach().to(at::kFloat).contiguous();
+  float* t = top.data_ptr<float>();
+  const std::int64_t* f = ids.data_ptr<std::int64_t>();
+  const float* x = v.data_ptr<float>();
+  for (std::int64_t i = 0; i < ids.numel(); ++i) t[f[i]] = std::max(t[f[i]], x[i]);
+  return top;
+}
+
+GaussianGeometry face_surfels(const AnchorSurface& s, const at::Tensor& face_half_extents) {
+  return {s.face_centres, s.face_quats, face_half_extents,
+          at::full({s.faces.size(0)}, 0.999f, s.face_centres.options())};
 }
 
 at::Tensor copy_barycentrics(int copies) {

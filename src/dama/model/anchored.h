@@ -60,6 +60,15 @@ at::Tensor means(const AnchoredGaussians& g, const AnchorSurface& surface);     
 at::Tensor rotations(const AnchoredGaussians& g, const AnchorSurface& surface);       // (N,4)
 GaussianGeometry to_world(const AnchoredGaussians& g, const AnchorSurface& surface);
 
+// The body's own surfels: one per face, centred in the face's plane at its centroid, in the face
+// frame, scales = face_half_extents (F,2), opacity 0.999. Not optimised.
+GaussianGeometry face_surfels(const AnchorSurface& surface, const at::Tensor& face_half_extents);
+
+// top (F) float32, face_id (N) int64, values (N) float32: top[f] ← max(top[f], values of face f).
+// In place; returns top.
+at::Tensor& raise_face_maximum(at::Tensor& top, const at::Tensor& face_id,
+                               const at::Tensor& values);
+
 struct InitOptions {
   MeanParam mean_param = MeanParam::kPositive;
   int copies_per_face = 1;           // > 1: distinct barycentric starting points per copy

@@ -1,5 +1,7 @@
 #include "dama/recon/config.h"
 
+#include <algorithm>
+
 namespace dama::recon {
 
 NLOHMANN_DEFINE_TYPE_NON_INTRUSIVE_WITH_DEFAULT(Stage1Config, iterations, label_smoothness_from,
@@ -32,6 +34,24 @@ void check_known_keys(const Json& given, const Json& known, const std::string& s
 
 }  // namespace
 
+namespace {
+
+// Fewer iterations than the paper's: the label logits keep the paper's total travel
+// (lr × iterations), or a short run could never move a face off its initial skin label.
+void scale_logit_rate(Stage1Config& s) {
+  const Stage1Config paper;
+  s.lr_logits = paper.lr_logits * paper.iterations / s.iterations;
+}
+
+// Likewise for the colours of stage 3 (they start grey), up to 0.02: above it Adam's nearly
+// constant step size turns the colours of rarely seen Gaussians into noise.
+void scale_color_rate(Stage3Config& s) {
+  const Stage3Config paper;
+  s.lr_color = std::min(0.02, paper.lr_color * paper.iterations_per_layer / s.iterations_per_layer);
+}
+
+}  // namespace
+
 ReconConfig preset_config(const std::string& name) {
   ReconConfig c;
   c.preset = name;
@@ -41,9 +61,11 @@ ReconConfig preset_config(const std::string& name) {
     c.subdivide = 0;
     c.checkpoint_every = 200;
     c.stage1.iterations = 600;
+    scale_logit_rate(c.stage1);
     c.stage3.iterations_per_layer = 300;
     c.stage3.joint_iterations = 200;
     c.stage3.copies_garment = 3;
+    scale_color_rate(c.stage3);
     return c;
   }
   if (name == "test") {
@@ -51,9 +73,11 @@ ReconConfig preset_config(const std::string& name) {
     c.subdivide = 0;
     c.checkpoint_every = 50;
     c.stage1.iterations = 120;
+    scale_logit_rate(c.stage1);
     c.stage3.iterations_per_layer = 40;
     c.stage3.joint_iterations = 30;
     c.stage3.copies_garment = 2;
+    scale_color_rate(c.stage3);
     return c;
   }
   throw Error("--preset", "unknown preset '" + name + "' (paper, fast, test)");

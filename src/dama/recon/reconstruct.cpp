@@ -3,18 +3,26 @@
 #include <ATen/ATen.h>
 
 #include <chrono>
+#include <cmath>
+#include <tuple>
 
 #include "dama/avatar/avatar_render.h"
 #include "dama/body/body_params.h"
 #include "dama/core/labels.h"
 #include "dama/core/log.h"
+#include "dama/eval/metrics.h"
 #include "dama/io/image.h"
+#include "dama/io/npz.h"
 #include "dama/recon/stages.h"
 
 namespace fs = std::filesystem;
 
 namespace dama::recon {
 namespace {
+
+Json json_number_or_null(double x) {
+  return std::isnan(x) ? Json() : Json(x);
+}
 
 class StageTimer {
  public:
@@ -54,6 +62,8 @@ void prepare_output(const ReconstructOptions& o) {
       o.resume || !fs::exists(marker), marker.string(),
       "an avatar already exists here; pass --resume to continue its run or choose another --out");
   const fs::path cfg = o.out / "config.json";
+  require(o.resume || !fs::exists(cfg), cfg.string(),
+          "an interrupted run is here; pass --resume to continue it or choose another --out");
   const Json current = config_to_json(o.config);
   if (o.resume && fs::exists(cfg)) {
     require(read_json(cfg) == current, cfg.string(),
@@ -78,37 +88,56 @@ void write_outputs(const avatar::LayeredAvatar& avatar, const StageContext& ctx,
   }
 }
 
+// Anchor-face labels (F) vs the ground-truth labels of the coarse body faces, when the data has
+// them (gt/face_labels.npy, as `dama synth` writes): mIoU over labels 1..6, NaN without them.
+class FaceLabelTruth {
+ public:
+  FaceLabelTruth(const fs::path& data, const model::BodyRig& rig) {
+    const fs::path path = data / "gt" / "face_labels.npy";
+    if (!fs::exists(path)) return;
+    const at::Tensor coarse = io::read_npy(path).to(at::kLong);
+    require(coarse.dim() == 1 && coarse.size(0) == rig.coarse.num_faces(), path.string(),
+            "expected one label per body face (" + std::to_string(rig.coarse.num_faces()) + ")");
+    truth_ = coarse.index_select(0, rig.fine_to_coarse);
+  }
+  double miou(const at::Tensor& face_labels) const {
+    if (!truth_.defined()) return std::numeric_limits<double>::quiet_NaN();
+    eval::Confusion c(kNumLabels);
+    c.add(face_labels.view({1, -1}), truth_.view({1, -1}));
+    return c.miou();
+  }
+
+ private:
+  at::Tensor truth_;  // (F) int64 per anchor face
+};
+
 }  // namespace
 
-double lifted_label_miou(const StageContext& ctx, const LiftedLabels& lifted) {
-  // Render the per-face labels as one-hot features and compare the argmax with the masks.
+// Training-view mIoU of the lifted face labels: each face's label drawn by its stage-1 Gaussian,
+// argmax where the coverage exceeds 0.5, against the training masks; over every pixel, and over
+// the pixels that are foreground in both (label agreement where the body is seen, free of the
+// silhouette gap between loose garments and the body-tight stage-1 Gaussians).
+std::pair<double, double> train_view_label_miou(const StageContext& ctx,
+                                                const LiftedLabels& lifted) {
   at::NoGradGuard no_grad;
-  constexpr int kClasses = kNumLabels - 1;
   const auto geometry = model::to_world(lifted.gaussians, ctx.posed.surface);
-  const auto features = at::one_hot(lifted.face_labels - 1, kClasses).to(at::kFloat);
-  at::Tensor inter = at::zeros({kNumLabels}, at::kDouble),
-             uni = at::zeros({kNumLabels}, at::kDouble);
+  const auto features = at::one_hot(lifted.face_labels - 1, kNumLabels - 1).to(at::kFloat);
+  eval::Confusion all(kNumLabels), on_body(kNumLabels);
   for (const auto& view : ctx.data->train) {
     const auto r = render::rasterize(
         {geometry.means, geometry.quats, geometry.scales, geometry.opacities, features},
         view.camera);
     const auto pred =
         at::where(r.alpha.squeeze(2) > 0.5, r.features.argmax(2) + 1, at::zeros({}, at::kLong));
-    for (int l = 0; l < kNumLabels; ++l) {
-      const auto p = pred == l, t = view.mask == l;
-      inter[l] += (p & t).sum().item<double>();
-      uni[l] += (p | t).sum().item<double>();
-    }
+    all.add(pred, view.mask);
+    const auto both = (pred > 0) & (view.mask > 0);
+    on_body.add(pred.masked_select(both).view({1, -1}),
+                view.mask.masked_select(both).view({1, -1}));
   }
-  double sum = 0;
-  int count = 0;
-  for (int l = 1; l < kNumLabels; ++l) {
-    if (uni[l].item<double>() > 0) {
-      sum += inter[l].item<double>() / uni[l].item<double>();
-      ++count;
-    }
-  }
-  return count ? sum / count : 0;
+  const std::vector<double> iou = all.iou_per_class();
+  for (int l = 0; l < kNumLabels; ++l)
+    log_verbose("stage 1: training-view IoU of ", label_name(l), " ", iou[l]);
+  return {all.miou(), on_body.miou()};
 }
 
 ReconstructSummary reconstruct(const ReconstructOptions& o) {
@@ -137,12 +166,19 @@ ReconstructSummary reconstruct(const ReconstructOptions& o) {
     StageTimer t(summary.stage_seconds["stage1"]);
     lifted = lift_labels(ctx, o.config.stage1, o.config.mean_param);
   }
-  summary.stage1_train_miou = lifted_label_miou(ctx, lifted);
-  log_info("stage 1: training-view label mIoU ", summary.stage1_train_miou);
+  const FaceLabelTruth truth(o.data, rig);
+  std::tie(summary.stage1_train_view_miou, summary.stage1_train_view_miou_on_body) =
+      train_view_label_miou(ctx, lifted);
+  summary.stage1_face_miou = truth.miou(lifted.face_labels);
+  log_info("stage 1: label mIoU on the training views ", summary.stage1_train_view_miou, " (",
+           summary.stage1_train_view_miou_on_body,
+           " where both are foreground), per face vs ground truth ", summary.stage1_face_miou);
   {
     StageTimer t(summary.stage_seconds["stage2"]);
     summary.stage2_relabelled_faces = refine_face_labels(ctx, o.config.stage2, lifted);
   }
+  summary.stage2_face_miou = truth.miou(lifted.face_labels);
+  log_info("stage 2: face-label mIoU vs ground truth ", summary.stage2_face_miou);
   avatar::LayeredAvatar avatar;
   {
     StageTimer t(summary.stage_seconds["stage3"]);
@@ -156,7 +192,10 @@ ReconstructSummary reconstruct(const ReconstructOptions& o) {
     write_outputs(avatar, ctx, o.out);
   }
   Json j = {{"stage_seconds", summary.stage_seconds},
-            {"stage1_train_miou", summary.stage1_train_miou},
+            {"stage1_train_view_miou", summary.stage1_train_view_miou},
+            {"stage1_train_view_miou_on_body", summary.stage1_train_view_miou_on_body},
+            {"stage1_face_miou", json_number_or_null(summary.stage1_face_miou)},
+            {"stage2_face_miou", json_number_or_null(summary.stage2_face_miou)},
             {"stage2_relabelled_faces", summary.stage2_relabelled_faces},
             {"gaussians", summary.gaussians}};
   write_json(o.out / "summary.json", j);

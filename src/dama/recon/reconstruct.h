@@ -1,6 +1,7 @@
 #pragma once
 // dama reconstruct: dataset directory → layered avatar directory, stages 1–3 with checkpoints.
 #include <filesystem>
+#include <limits>
 #include <map>
 #include <string>
 
@@ -18,7 +19,12 @@ struct ReconstructOptions {
 
 struct ReconstructSummary {
   std::map<std::string, double> stage_seconds;  // stage1, stage2, stage3, outputs
-  double stage1_train_miou = 0;                 // lifted labels vs training masks
+  double stage1_train_view_miou = 0;            // lifted labels rendered vs the training masks
+  double stage1_train_view_miou_on_body = 0;    // the same where both are foreground
+  // Per-face labels vs the data's gt/face_labels.npy (when present; NaN otherwise): mIoU over
+  // labels 1..6 after stage 1 and after stage 2.
+  double stage1_face_miou = std::numeric_limits<double>::quiet_NaN();
+  double stage2_face_miou = std::numeric_limits<double>::quiet_NaN();
   std::int64_t stage2_relabelled_faces = 0;
   std::int64_t gaussians = 0;
 };

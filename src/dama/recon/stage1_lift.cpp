@@ -40,8 +40,7 @@ LiftedLabels lift_labels(const StageContext& ctx, const Stage1Config& cfg,
   seg = model::init_on_faces(all_faces, surface, ctx.posed.face_half_extents, init);
   seg.features.select(1, kSkin - 1).fill_(5.f);
   seg = model::convert_mean_param(seg, surface, model::mean_param_from_string(mean_param));
-  const model::GaussianGeometry body = model::to_world(
-      model::init_on_faces(all_faces, surface, ctx.posed.face_half_extents, init), surface);
+  const model::GaussianGeometry body = model::face_surfels(surface, ctx.posed.face_half_extents);
   const auto neighbours = face_neighbours(surface.face_centres, cfg.neighbours);
 
   const double pos_lr = cfg.lr_position * ctx.data->rig_radius;

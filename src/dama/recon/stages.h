@@ -45,7 +45,4 @@ std::int64_t refine_face_labels(const StageContext& ctx, const Stage2Config& con
 avatar::LayeredAvatar fit_layers(const StageContext& ctx, const Stage3Config& config,
                                  const LiftedLabels& lifted);
 
-// Training-view mIoU of the lifted face labels (rendered label argmax vs masks), for diagnostics.
-double lifted_label_miou(const StageContext& ctx, const LiftedLabels& lifted);
-
 }  // namespace dama::recon

@@ -10,25 +10,25 @@ namespace {
 
 const std::vector<NamedColor>& fabric_palette() {
   static const std::vector<NamedColor> palette = {
-      {"navy", {0.12, 0.16, 0.32}},      {"black", {0.08, 0.08, 0.09}},
-      {"white", {0.93, 0.93, 0.91}},     {"grey", {0.55, 0.56, 0.57}},
-      {"charcoal", {0.25, 0.26, 0.28}},  {"denim", {0.24, 0.36, 0.55}},
-      {"khaki", {0.74, 0.66, 0.47}},     {"olive", {0.36, 0.40, 0.20}},
-      {"burgundy", {0.45, 0.10, 0.16}},  {"red", {0.80, 0.14, 0.14}},
-      {"mustard", {0.86, 0.66, 0.16}},   {"teal", {0.10, 0.48, 0.50}},
-      {"pink", {0.92, 0.60, 0.70}},      {"brown", {0.42, 0.27, 0.15}},
-      {"sky", {0.52, 0.72, 0.90}},       {"forest", {0.13, 0.35, 0.20}},
-      {"orange", {0.92, 0.45, 0.12}},    {"lavender", {0.66, 0.58, 0.82}},
-      {"cream", {0.93, 0.88, 0.74}},     {"royal", {0.16, 0.30, 0.75}},
+      {"navy", {0.12, 0.16, 0.32}},     {"black", {0.08, 0.08, 0.09}},
+      {"white", {0.93, 0.93, 0.91}},    {"grey", {0.55, 0.56, 0.57}},
+      {"charcoal", {0.25, 0.26, 0.28}}, {"denim", {0.24, 0.36, 0.55}},
+      {"khaki", {0.74, 0.66, 0.47}},    {"olive", {0.36, 0.40, 0.20}},
+      {"burgundy", {0.45, 0.10, 0.16}}, {"red", {0.80, 0.14, 0.14}},
+      {"mustard", {0.86, 0.66, 0.16}},  {"teal", {0.10, 0.48, 0.50}},
+      {"pink", {0.92, 0.60, 0.70}},     {"brown", {0.42, 0.27, 0.15}},
+      {"sky", {0.52, 0.72, 0.90}},      {"forest", {0.13, 0.35, 0.20}},
+      {"orange", {0.92, 0.45, 0.12}},   {"lavender", {0.66, 0.58, 0.82}},
+      {"cream", {0.93, 0.88, 0.74}},    {"royal", {0.16, 0.30, 0.75}},
   };
   return palette;
 }
 
 const std::vector<NamedColor>& hair_palette() {
   static const std::vector<NamedColor> palette = {
-      {"black hair", {0.06, 0.05, 0.05}},    {"dark brown hair", {0.20, 0.12, 0.07}},
-      {"brown hair", {0.36, 0.22, 0.12}},    {"blond hair", {0.78, 0.63, 0.38}},
-      {"auburn hair", {0.50, 0.20, 0.10}},   {"grey hair", {0.62, 0.61, 0.60}},
+      {"black hair", {0.06, 0.05, 0.05}},  {"dark brown hair", {0.20, 0.12, 0.07}},
+      {"brown hair", {0.36, 0.22, 0.12}},  {"blond hair", {0.78, 0.63, 0.38}},
+      {"auburn hair", {0.50, 0.20, 0.10}}, {"grey hair", {0.62, 0.61, 0.60}},
   };
   return palette;
 }
@@ -52,10 +52,14 @@ double band(double x, double period, double duty, double soft = 0.1) {
 
 const char* pattern_name(PatternKind kind) {
   switch (kind) {
-    case PatternKind::kSolid: return "solid";
-    case PatternKind::kStripes: return "stripes";
-    case PatternKind::kChecks: return "checks";
-    case PatternKind::kNoise: return "noise";
+    case PatternKind::kSolid:
+      return "solid";
+    case PatternKind::kStripes:
+      return "stripes";
+    case PatternKind::kChecks:
+      return "checks";
+    case PatternKind::kNoise:
+      return "noise";
   }
   return "?";
 }
@@ -77,8 +81,11 @@ Rgb PatternSampler::operator()(const PatternCoords& where) const {
   const Pattern& p = pattern_;
   Rgb c = p.base;
   switch (p.kind) {
-    case PatternKind::kSolid: break;
-    case PatternKind::kStripes: c = mix(p.base, p.accent, band(where.along, p.period, p.duty)); break;
+    case PatternKind::kSolid:
+      break;
+    case PatternKind::kStripes:
+      c = mix(p.base, p.accent, band(where.along, p.period, p.duty));
+      break;
     case PatternKind::kChecks: {
       // Gingham: the overlap of two stripe families is the full accent, one family half of it.
       const double a = band(where.along, p.period, 0.5), b = band(where.around, p.period, 0.5);
@@ -101,12 +108,16 @@ const NamedColor& fabric_color(int index) {
   const auto& p = fabric_palette();
   return p[static_cast<std::size_t>(index) % p.size()];
 }
-int num_fabric_colors() { return static_cast<int>(fabric_palette().size()); }
+int num_fabric_colors() {
+  return static_cast<int>(fabric_palette().size());
+}
 const NamedColor& hair_color(int index) {
   const auto& p = hair_palette();
   return p[static_cast<std::size_t>(index) % p.size()];
 }
-int num_hair_colors() { return static_cast<int>(hair_palette().size()); }
+int num_hair_colors() {
+  return static_cast<int>(hair_palette().size());
+}
 
 std::string color_name(const Rgb& rgb) {
   const NamedColor* best = nullptr;
@@ -123,8 +134,10 @@ std::string color_name(const Rgb& rgb) {
 }
 
 Rgb skin_tone(double tone, Rng& rng) {
-  static const std::vector<Rgb> anchors = {{0.96, 0.80, 0.69}, {0.90, 0.69, 0.55},
-                                           {0.78, 0.56, 0.41}, {0.60, 0.41, 0.28},
+  static const std::vector<Rgb> anchors = {{0.96, 0.80, 0.69},
+                                           {0.90, 0.69, 0.55},
+                                           {0.78, 0.56, 0.41},
+                                           {0.60, 0.41, 0.28},
                                            {0.40, 0.26, 0.18}};
   const double x = std::clamp(tone, 0.0, 1.0) * (anchors.size() - 1);
   const int i = std::min(static_cast<int>(x), static_cast<int>(anchors.size()) - 2);

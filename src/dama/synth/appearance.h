@@ -29,9 +29,9 @@ struct Pattern {
 
 // Where a garment point sits on the body, in the coordinates patterns are drawn in.
 struct PatternCoords {
-  double along = 0;         // metres along the body part's axis (height on the torso, arc length on limbs)
-  double around = 0;        // metres around that axis (angle × a nominal radius)
-  geometry::Vec3 rest{};    // canonical (rest-pose) position
+  double along = 0;  // metres along the body part's axis (height on the torso, arc length on limbs)
+  double around = 0;      // metres around that axis (angle × a nominal radius)
+  geometry::Vec3 rest{};  // canonical (rest-pose) position
 };
 
 // Evaluates patterns; holds the noise table of one pattern seed.

@@ -67,27 +67,35 @@ BodyPart part_of_joint(int j) {
     case kSpine2:
     case kSpine3:
     case kLeftCollar:
-    case kRightCollar: return BodyPart::kTorso;
-    case kNeck: return BodyPart::kNeck;
+    case kRightCollar:
+      return BodyPart::kTorso;
+    case kNeck:
+      return BodyPart::kNeck;
     case kHead:
     case 22:
     case 23:
-    case 24: return BodyPart::kHead;
+    case 24:
+      return BodyPart::kHead;
     case kLeftHip:
     case kLeftKnee:
     case kLeftAnkle:
-    case kLeftFoot: return BodyPart::kLeftLeg;
+    case kLeftFoot:
+      return BodyPart::kLeftLeg;
     case kRightHip:
     case kRightKnee:
     case kRightAnkle:
-    case kRightFoot: return BodyPart::kRightLeg;
+    case kRightFoot:
+      return BodyPart::kRightLeg;
     case kLeftShoulder:
     case kLeftElbow:
-    case kLeftWrist: return BodyPart::kLeftArm;
+    case kLeftWrist:
+      return BodyPart::kLeftArm;
     case kRightShoulder:
     case kRightElbow:
-    case kRightWrist: return BodyPart::kRightArm;
-    default: return j >= 25 && j < 40 ? BodyPart::kLeftArm : BodyPart::kRightArm;
+    case kRightWrist:
+      return BodyPart::kRightArm;
+    default:
+      return j >= 25 && j < 40 ? BodyPart::kLeftArm : BodyPart::kRightArm;
   }
 }
 
@@ -122,7 +130,8 @@ BodyFrame make_body_frame(const BodySurface& body, int levels, int normal_smooth
   {
     const int64_t* f = faces.data_ptr<int64_t>();
     out.faces.resize(static_cast<std::size_t>(out.num_faces));
-    for (int64_t i = 0; i < out.num_faces; ++i) out.faces[i] = {f[3 * i], f[3 * i + 1], f[3 * i + 2]};
+    for (int64_t i = 0; i < out.num_faces; ++i)
+      out.faces[i] = {f[3 * i], f[3 * i + 1], f[3 * i + 2]};
   }
   const geometry::VertexAdjacency adj = geometry::vertex_adjacency(faces, out.num_vertices);
   out.adj_offsets.assign(adj.offsets.data_ptr<int64_t>(),
@@ -183,7 +192,8 @@ BodyFrame make_body_frame(const BodySurface& body, int levels, int normal_smooth
   for (const Vec3& p : rest_pts) {
     sk.top_y = std::max(sk.top_y, p.y);
     sk.bottom_y = std::min(sk.bottom_y, p.y);
-    if (std::abs(p.x - pelvis.x) < 0.015 && p.y < pelvis.y && p.y > knee_y) crotch = std::min(crotch, p.y);
+    if (std::abs(p.x - pelvis.x) < 0.015 && p.y < pelvis.y && p.y > knee_y)
+      crotch = std::min(crotch, p.y);
   }
   if (crotch < 1e300) sk.crotch_y = crotch;
   sk.hip_y = 0.5 * (sk.at(kLeftHip).y + sk.at(kRightHip).y);
@@ -200,7 +210,8 @@ BodyFrame make_body_frame(const BodySurface& body, int levels, int normal_smooth
   at::parallel_for(0, out.num_vertices, 2048, [&](int64_t b, int64_t e) {
     for (int64_t v = b; v < e; ++v) {
       double group[kNumBodyParts] = {0};
-      for (int64_t j = 0; j < J; ++j) group[static_cast<int>(part_of_joint(static_cast<int>(j)))] += W[v * J + j];
+      for (int64_t j = 0; j < J; ++j)
+        group[static_cast<int>(part_of_joint(static_cast<int>(j)))] += W[v * J + j];
       const int best = static_cast<int>(std::max_element(group, group + kNumBodyParts) - group);
       VertexFrame& fr = out.frame[v];
       fr.part = static_cast<BodyPart>(best);
@@ -209,11 +220,20 @@ BodyFrame make_body_frame(const BodySurface& body, int levels, int normal_smooth
       const Vec3 p = fr.rest;
       int limb = -1;
       switch (fr.part) {
-        case BodyPart::kLeftArm: limb = 0; break;
-        case BodyPart::kRightArm: limb = 1; break;
-        case BodyPart::kLeftLeg: limb = 2; break;
-        case BodyPart::kRightLeg: limb = 3; break;
-        default: break;
+        case BodyPart::kLeftArm:
+          limb = 0;
+          break;
+        case BodyPart::kRightArm:
+          limb = 1;
+          break;
+        case BodyPart::kLeftLeg:
+          limb = 2;
+          break;
+        case BodyPart::kRightLeg:
+          limb = 3;
+          break;
+        default:
+          break;
       }
       if (limb >= 0) {
         const ChainPoint cp = project_on_chain(p, chains[limb]);

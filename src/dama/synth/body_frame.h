@@ -17,23 +17,32 @@ namespace dama::synth {
 // What the scene builder passes in (from body::BodyModel, or a stand-in in tests). The joint
 // indices are SMPL-X's (REFERENCE.md §D); the 22 body joints must be present.
 struct BodySurface {
-  at::Tensor rest_vertices;   // (V,3) float32 shaped body in the canonical pose (T-pose, y up, +z front)
+  at::Tensor
+      rest_vertices;  // (V,3) float32 shaped body in the canonical pose (T-pose, y up, +z front)
   at::Tensor posed_vertices;  // (V,3) float32 the same vertices posed
   at::Tensor faces;           // (F,3) int64 closed, outward oriented
   at::Tensor weights;         // (V,J) float32 skinning weights, J ≥ 22
   at::Tensor rest_joints;     // (J,3) float32 canonical joint positions
 };
 
-enum class BodyPart : std::uint8_t { kHead, kNeck, kTorso, kLeftArm, kRightArm, kLeftLeg, kRightLeg };
+enum class BodyPart : std::uint8_t {
+  kHead,
+  kNeck,
+  kTorso,
+  kLeftArm,
+  kRightArm,
+  kLeftLeg,
+  kRightLeg
+};
 constexpr int kNumBodyParts = 7;
 
 // SMPL-X joint ids used here.
 namespace joint {
-constexpr int kPelvis = 0, kLeftHip = 1, kRightHip = 2, kSpine1 = 3, kLeftKnee = 4,
-              kRightKnee = 5, kSpine2 = 6, kLeftAnkle = 7, kRightAnkle = 8, kSpine3 = 9,
-              kLeftFoot = 10, kRightFoot = 11, kNeck = 12, kLeftCollar = 13, kRightCollar = 14,
-              kHead = 15, kLeftShoulder = 16, kRightShoulder = 17, kLeftElbow = 18,
-              kRightElbow = 19, kLeftWrist = 20, kRightWrist = 21;
+constexpr int kPelvis = 0, kLeftHip = 1, kRightHip = 2, kSpine1 = 3, kLeftKnee = 4, kRightKnee = 5,
+              kSpine2 = 6, kLeftAnkle = 7, kRightAnkle = 8, kSpine3 = 9, kLeftFoot = 10,
+              kRightFoot = 11, kNeck = 12, kLeftCollar = 13, kRightCollar = 14, kHead = 15,
+              kLeftShoulder = 16, kRightShoulder = 17, kLeftElbow = 18, kRightElbow = 19,
+              kLeftWrist = 20, kRightWrist = 21;
 }
 // Body part of a joint id (hands belong to their arm; jaw and eyes to the head).
 BodyPart part_of_joint(int joint);
@@ -45,7 +54,7 @@ struct VertexFrame {
   // Limbs: arc length (m) from the limb root joint (shoulder / hip) along the bone chain, ≥ 0;
   // torso, neck, head: height above the pelvis joint.
   double along = 0;
-  double around = 0;       // angle (rad, (−π, π]) around the part's axis; 0 at the front / outside
+  double around = 0;  // angle (rad, (−π, π]) around the part's axis; 0 at the front / outside
   geometry::Vec3 radial{};  // rest-pose offset from the part's axis (perpendicular to it)
 };
 
@@ -63,9 +72,9 @@ struct Skeleton {
 struct BodyFrame {
   geometry::Subdivision refined;  // refined.vertices: posed (V,3); refined.faces (F,3)
   int64_t num_vertices = 0, num_faces = 0;
-  std::vector<geometry::Vec3> posed;   // V
-  std::vector<geometry::Vec3> normal;  // V smoothed unit normals (posed)
-  std::vector<VertexFrame> frame;      // V
+  std::vector<geometry::Vec3> posed;          // V
+  std::vector<geometry::Vec3> normal;         // V smoothed unit normals (posed)
+  std::vector<VertexFrame> frame;             // V
   std::vector<std::array<int64_t, 3>> faces;  // F
   std::vector<int64_t> adj_offsets, adj;      // vertex → neighbouring vertices (CSR)
   std::vector<int64_t> vf_offsets, vf;        // vertex → incident faces (CSR)

@@ -36,7 +36,8 @@ std::vector<float> stack_scale(const BodyFrame& body, const std::vector<GarmentR
   for (int it = 0; it < 2; ++it) {  // erode
     for (int64_t v = 0; v < V; ++v) {
       float m = scale[v];
-      for (int64_t k = body.adj_offsets[v]; k < body.adj_offsets[v + 1]; ++k) m = std::min(m, scale[body.adj[k]]);
+      for (int64_t k = body.adj_offsets[v]; k < body.adj_offsets[v + 1]; ++k)
+        m = std::min(m, scale[body.adj[k]]);
       next[v] = m;
     }
     scale.swap(next);
@@ -45,7 +46,8 @@ std::vector<float> stack_scale(const BodyFrame& body, const std::vector<GarmentR
     for (int64_t v = 0; v < V; ++v) {
       double s = scale[v];
       int n = 1;
-      for (int64_t k = body.adj_offsets[v]; k < body.adj_offsets[v + 1]; ++k) s += scale[body.adj[k]], ++n;
+      for (int64_t k = body.adj_offsets[v]; k < body.adj_offsets[v + 1]; ++k)
+        s += scale[body.adj[k]], ++n;
       next[v] = std::min(scale[v], static_cast<float>(s / n));
     }
     scale.swap(next);
@@ -79,7 +81,8 @@ at::Tensor to_tensor(const std::vector<Rgb>& colors) {
   return t;
 }
 
-at::Tensor garment_colors(const BodyFrame& body, const GarmentRegion& region, const GarmentMesh& g) {
+at::Tensor garment_colors(const BodyFrame& body, const GarmentRegion& region,
+                          const GarmentMesh& g) {
   const PatternSampler sampler(g.spec.pattern);
   std::vector<Rgb> colors(g.base_vertex.size());
   for (std::size_t i = 0; i < colors.size(); ++i) {
@@ -116,8 +119,8 @@ at::Tensor skin_colors(const BodyFrame& body, const SubjectSpec& subject) {
         return 1.0 - smoothstep(0.6, 1.0, dx * dx + dy * dy);
       };
       const double eyes = std::max(ellipse(le, 0.014, 0.008), ellipse(re, 0.014, 0.008));
-      const double brows =
-          std::max(ellipse(le + Vec3{0, 0.02, 0}, 0.02, 0.005), ellipse(re + Vec3{0, 0.02, 0}, 0.02, 0.005));
+      const double brows = std::max(ellipse(le + Vec3{0, 0.02, 0}, 0.02, 0.005),
+                                    ellipse(re + Vec3{0, 0.02, 0}, 0.02, 0.005));
       const double mouth_y = head.y + 0.35 * (eye_y - head.y) - 0.0;
       const double lips = ellipse(Vec3{head.x, mouth_y, 0}, 0.024, 0.007);
       const Rgb dark{0.12, 0.09, 0.08}, lip{c[0] * 0.8, c[1] * 0.55, c[2] * 0.55};
@@ -167,7 +170,8 @@ DressedAvatar dress_body(const BodySurface& body, const SubjectSpec& subject,
   for (int round = 0;; ++round) {
     out.garments.clear();
     for (const auto& r : regions) {
-      out.garments.push_back(build_garment_mesh(frame, body_distance, r, scale, options.projection_iterations));
+      out.garments.push_back(
+          build_garment_mesh(frame, body_distance, r, scale, options.projection_iterations));
     }
     lap("garment meshes");
     out.check = check_layering(frame, body_distance, body.posed_vertices, body.faces, out.garments,

@@ -266,7 +266,8 @@ std::string LayeringCheck::summary() const {
   out << std::fixed;
   for (const auto& l : layers) {
     out << l.name << ": min distance to body " << l.min_body_distance * 1000 << " mm";
-    if (l.too_close) out << " (" << l.too_close << " vertices closer than " << min_gap * 1000 << " mm)";
+    if (l.too_close)
+      out << " (" << l.too_close << " vertices closer than " << min_gap * 1000 << " mm)";
     if (l.self_crossings) out << ", " << l.self_crossings << " self-crossing triangle pairs";
     out << "; ";
   }
@@ -292,7 +293,8 @@ LayeringCheck check_layering(const BodyFrame& body, const geometry::MeshDistance
   }
   // (1) distance to the body.
   for (std::size_t i = 0; i < G; ++i) {
-    const std::vector<double> sd = to_vector(body_distance.signed_distance(garments[i].mesh.vertices));
+    const std::vector<double> sd =
+        to_vector(body_distance.signed_distance(garments[i].mesh.vertices));
     LayeringCheck::Layer layer;
     layer.name = garment_kind_name(garments[i].spec.kind);
     layer.min_body_distance = sd.empty() ? 0 : *std::min_element(sd.begin(), sd.end());
@@ -318,7 +320,8 @@ LayeringCheck check_layering(const BodyFrame& body, const geometry::MeshDistance
         p.min_distance = separation;
         continue;
       }
-      if (!shell_distance) shell_distance = std::make_unique<geometry::MeshDistance>(shell.vertices, shell.faces);
+      if (!shell_distance)
+        shell_distance = std::make_unique<geometry::MeshDistance>(shell.vertices, shell.faces);
       const std::vector<double> sd =
           to_vector(shell_distance->signed_distance(garments[j].mesh.vertices));
       p.min_distance = sd.empty() ? 0 : *std::min_element(sd.begin(), sd.end());
@@ -349,7 +352,8 @@ LayeringCheck check_layering(const BodyFrame& body, const geometry::MeshDistance
   const int64_t* af = all_faces.data_ptr<int64_t>();
   auto owner = [&](int64_t face) {
     return static_cast<int>(std::upper_bound(face_start.begin(), face_start.end(), face) -
-                            face_start.begin()) - 1;
+                            face_start.begin()) -
+           1;
   };
   auto flag_face = [&](int o, int64_t face) {
     for (int k = 0; k < 3; ++k) check.bad[o - 1][af[3 * face + k] - vert_start[o]] = 1;

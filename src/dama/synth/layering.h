@@ -23,11 +23,11 @@ namespace dama::synth {
 
 struct GarmentMesh {
   GarmentSpec spec;
-  geometry::TriMesh mesh;            // posed: vertices (Vg,3) float32, faces (Fg,3) int64
-  std::vector<int64_t> base_vertex;  // (Vg) refined body vertex each vertex comes from
+  geometry::TriMesh mesh;                  // posed: vertices (Vg,3) float32, faces (Fg,3) int64
+  std::vector<int64_t> base_vertex;        // (Vg) refined body vertex each vertex comes from
   std::vector<geometry::Vec3> base_point;  // (Vg) the body point under it (snapped boundaries)
-  std::vector<int64_t> base_face;    // (Fg) refined body face under each face
-  std::vector<float> offset;         // (Vg) distance to the body it was placed at (m)
+  std::vector<int64_t> base_face;          // (Fg) refined body face under each face
+  std::vector<float> offset;               // (Vg) distance to the body it was placed at (m)
   int label() const { return spec.label(); }
 };
 
@@ -74,7 +74,7 @@ struct LayeringCheck {
     double min_distance = 0;  // min signed distance of the outer's vertices to the inner's shell
                               // (or a lower bound of it when their bounding boxes are apart)
     int64_t too_close = 0;
-    int64_t crossings = 0;    // triangle pairs of the two garments that cross
+    int64_t crossings = 0;  // triangle pairs of the two garments that cross
   };
   std::vector<Layer> layers;
   std::vector<Pair> pairs;

@@ -8,8 +8,12 @@
 namespace dama::synth {
 namespace {
 
-double fade(double t) { return t * t * t * (t * (t * 6 - 15) + 10); }
-double lerp(double t, double a, double b) { return a + t * (b - a); }
+double fade(double t) {
+  return t * t * t * (t * (t * 6 - 15) + 10);
+}
+double lerp(double t, double a, double b) {
+  return a + t * (b - a);
+}
 
 // Dot product of one of 12 edge gradients with (x, y, z).
 double grad(int hash, double x, double y, double z) {
@@ -42,12 +46,12 @@ double GradientNoise::operator()(geometry::Vec3 q) const {
   const auto& P = perm_;
   const int A = P[X] + Y, AA = P[A] + Z, AB = P[A + 1] + Z;
   const int B = P[X + 1] + Y, BA = P[B] + Z, BB = P[B + 1] + Z;
-  return lerp(w,
-              lerp(v, lerp(u, grad(P[AA], x, y, z), grad(P[BA], x - 1, y, z)),
-                   lerp(u, grad(P[AB], x, y - 1, z), grad(P[BB], x - 1, y - 1, z))),
-              lerp(v, lerp(u, grad(P[AA + 1], x, y, z - 1), grad(P[BA + 1], x - 1, y, z - 1)),
-                   lerp(u, grad(P[AB + 1], x, y - 1, z - 1),
-                        grad(P[BB + 1], x - 1, y - 1, z - 1))));
+  return lerp(
+      w,
+      lerp(v, lerp(u, grad(P[AA], x, y, z), grad(P[BA], x - 1, y, z)),
+           lerp(u, grad(P[AB], x, y - 1, z), grad(P[BB], x - 1, y - 1, z))),
+      lerp(v, lerp(u, grad(P[AA + 1], x, y, z - 1), grad(P[BA + 1], x - 1, y, z - 1)),
+           lerp(u, grad(P[AB + 1], x, y - 1, z - 1), grad(P[BB + 1], x - 1, y - 1, z - 1))));
 }
 
 double GradientNoise::fractal(geometry::Vec3 p, int octaves, double gain) const {

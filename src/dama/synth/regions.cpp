@@ -17,16 +17,22 @@ double smoothstep(double e0, double e1, double x) {
   return t * t * (3 - 2 * t);
 }
 
-bool is_arm(BodyPart p) { return p == BodyPart::kLeftArm || p == BodyPart::kRightArm; }
-bool is_leg(BodyPart p) { return p == BodyPart::kLeftLeg || p == BodyPart::kRightLeg; }
-bool is_trunk(BodyPart p) { return p == BodyPart::kTorso || p == BodyPart::kNeck; }
+bool is_arm(BodyPart p) {
+  return p == BodyPart::kLeftArm || p == BodyPart::kRightArm;
+}
+bool is_leg(BodyPart p) {
+  return p == BodyPart::kLeftLeg || p == BodyPart::kRightLeg;
+}
+bool is_trunk(BodyPart p) {
+  return p == BodyPart::kTorso || p == BodyPart::kNeck;
+}
 
 // Skeleton-relative cut heights of one garment.
 struct Cuts {
-  double hem_y = 0;       // upper/outer hem, lower waist
-  double sleeve = 0;      // arc length from the shoulder (m)
-  double leg = 0;         // arc length from the hip (m)
-  double neck_back = 0;   // neckline height at the back and the front
+  double hem_y = 0;      // upper/outer hem, lower waist
+  double sleeve = 0;     // arc length from the shoulder (m)
+  double leg = 0;        // arc length from the hip (m)
+  double neck_back = 0;  // neckline height at the back and the front
   double neck_front = 0;
   double open_half_width = 0;  // open jacket: half width of the front opening at the hem
   Vec3 neck{}, pelvis{};
@@ -62,7 +68,8 @@ Cuts make_cuts(const BodyFrame& body, const GarmentSpec& g) {
       c.leg = g.length * (g.kind == GarmentKind::kTrousers ? sk.leg : sk.thigh);
       break;
     case GarmentKind::kShoes:
-    case GarmentKind::kHair: break;
+    case GarmentKind::kHair:
+      break;
   }
   return c;
 }
@@ -82,7 +89,8 @@ double hairline(const Cuts& c, Vec3 p, bool long_hair) {
   const double cz = r > 1e-9 ? dz / r : 0.0;
   const double front = c.eye_y + 0.05, side = c.eye_y + 0.0;
   const double back = c.eye_y - (long_hair ? 0.1 : 0.055);
-  return side + (front - side) * smoothstep(0.2, 0.85, cz) + (back - side) * smoothstep(0.0, 0.7, -cz);
+  return side + (front - side) * smoothstep(0.2, 0.85, cz) +
+         (back - side) * smoothstep(0.0, 0.7, -cz);
 }
 
 // Signed inclusion margin (m, > 0 inside) of vertex frame fr for garment g.
@@ -163,7 +171,8 @@ double intended_offset(const GarmentSpec& g, const Cuts& c, const VertexFrame& f
       break;
     case GarmentKind::kShoes:
       // Sole under the foot, a little room at the toes.
-      d += l * smoothstep(-0.3, -0.75, fr.rest_normal.y) + 0.004 * smoothstep(0.3, 0.8, fr.rest_normal.z);
+      d += l * smoothstep(-0.3, -0.75, fr.rest_normal.y) +
+           0.004 * smoothstep(0.3, 0.8, fr.rest_normal.z);
       break;
     case GarmentKind::kHair: {
       const double above = p.y - hairline(c, p, g.length > 0.5);
@@ -271,7 +280,8 @@ int fans_at(const BodyFrame& body, const std::vector<std::uint8_t>& in, int64_t 
     }
   }
   int fans = 0;
-  for (std::size_t i = 0; i < sel.size(); ++i) fans += find(static_cast<int>(i)) == static_cast<int>(i);
+  for (std::size_t i = 0; i < sel.size(); ++i)
+    fans += find(static_cast<int>(i)) == static_cast<int>(i);
   return fans;
 }
 
@@ -358,7 +368,8 @@ void snap_boundary(const BodyFrame& body, GarmentRegion& r, const std::vector<do
   for (int64_t v = 0; v < V; ++v) {
     if (!r.vertex_in[v]) continue;
     bool boundary = false;
-    for (int64_t k = body.vf_offsets[v]; k < body.vf_offsets[v + 1]; ++k) boundary |= !r.face_in[body.vf[k]];
+    for (int64_t k = body.vf_offsets[v]; k < body.vf_offsets[v + 1]; ++k)
+      boundary |= !r.face_in[body.vf[k]];
     if (!boundary) continue;
     const bool inside = margin[v] >= 0;
     double best_t = 2;
@@ -371,7 +382,8 @@ void snap_boundary(const BodyFrame& body, GarmentRegion& r, const std::vector<do
         bool shared_region_face = false;
         for (int64_t q = body.vf_offsets[v]; q < body.vf_offsets[v + 1]; ++q) {
           const auto& f = body.faces[body.vf[q]];
-          if (r.face_in[body.vf[q]] && (f[0] == u || f[1] == u || f[2] == u)) shared_region_face = true;
+          if (r.face_in[body.vf[q]] && (f[0] == u || f[1] == u || f[2] == u))
+            shared_region_face = true;
         }
         if (shared_region_face) continue;
       }
@@ -390,7 +402,8 @@ void snap_boundary(const BodyFrame& body, GarmentRegion& r, const std::vector<do
       const auto& t = body.faces[f];
       if (r.snap_to[t[0]] < 0 && r.snap_to[t[1]] < 0 && r.snap_to[t[2]] < 0) continue;
       const Vec3 a0 = body.posed[t[0]], b0 = body.posed[t[1]], c0 = body.posed[t[2]];
-      const Vec3 a = r.base_point(body, t[0]), b = r.base_point(body, t[1]), c = r.base_point(body, t[2]);
+      const Vec3 a = r.base_point(body, t[0]), b = r.base_point(body, t[1]),
+                 c = r.base_point(body, t[2]);
       const Vec3 n0 = geometry::cross(b0 - a0, c0 - a0), n = geometry::cross(b - a, c - a);
       if (geometry::dot(n, n0) > 0.2 * geometry::dot(n0, n0)) continue;
       for (int64_t k : t) r.snap_to[k] = -1;
@@ -408,7 +421,8 @@ GarmentRegion make_region(const BodyFrame& body, const GarmentSpec& spec) {
   const Cuts cuts = make_cuts(body, spec);
   const std::size_t V = static_cast<std::size_t>(body.num_vertices);
   std::vector<double> margin(V);
-  for (std::size_t v = 0; v < V; ++v) margin[v] = inclusion(spec, cuts, body.frame[v], body.skeleton);
+  for (std::size_t v = 0; v < V; ++v)
+    margin[v] = inclusion(spec, cuts, body.frame[v], body.skeleton);
   r.face_in.assign(static_cast<std::size_t>(body.num_faces), 0);
   for (int64_t f = 0; f < body.num_faces; ++f) {
     const auto& t = body.faces[f];
@@ -422,7 +436,8 @@ GarmentRegion make_region(const BodyFrame& body, const GarmentSpec& spec) {
   const GradientNoise noise(spec.pattern.seed ^ 0x9e3779b97f4a7c15ull);
   r.offset.assign(V, 0.f);
   for (std::size_t v = 0; v < V; ++v) {
-    if (r.vertex_in[v]) r.offset[v] = static_cast<float>(intended_offset(spec, cuts, body.frame[v], noise));
+    if (r.vertex_in[v])
+      r.offset[v] = static_cast<float>(intended_offset(spec, cuts, body.frame[v], noise));
   }
   (void)kPi;
   return r;

@@ -18,8 +18,8 @@ struct GarmentRegion {
   std::vector<float> offset;            // (V) intended offset along the normal field (m), 0 outside
   // Boundary vertices slide along one body edge onto the cut line: vertex v stands for the body
   // point (1 − t)·x_v + t·x_u with u = snap_to[v] (−1: not moved), t = snap_t[v].
-  std::vector<int64_t> snap_to;         // (V)
-  std::vector<float> snap_t;            // (V)
+  std::vector<int64_t> snap_to;  // (V)
+  std::vector<float> snap_t;     // (V)
   int64_t num_faces() const;
   // The body point and unit normal that region vertex v stands for (posed).
   geometry::Vec3 base_point(const BodyFrame& body, int64_t v) const;

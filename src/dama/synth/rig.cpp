@@ -37,7 +37,8 @@ bool fits(const std::vector<Vec3>& pts, const geometry::Camera& cam, double marg
 Rig make_rig(const at::Tensor& points_in, const RigOptions& o) {
   require(o.train_views >= 1 && o.test_views >= 0, "synth", "need at least one training view");
   require(o.width > 0 && o.height > 0, "--res", "image size must be positive");
-  require(o.fov_x_deg > 1 && o.fov_x_deg < 170, "--fov", "field of view must be in (1, 170) degrees");
+  require(o.fov_x_deg > 1 && o.fov_x_deg < 170, "--fov",
+          "field of view must be in (1, 170) degrees");
   const at::Tensor pts_t = points_in.to(at::kDouble).contiguous();
   const int64_t N = pts_t.size(0);
   require(N > 0, "synth", "no avatar points to frame");
@@ -57,7 +58,8 @@ Rig make_rig(const at::Tensor& points_in, const RigOptions& o) {
   std::vector<std::pair<double, double>> angles;  // (azimuth, elevation), training first
   for (int i = 0; i < o.train_views; ++i) angles.push_back({360.0 * i / o.train_views, 0.0});
   for (int k = 1; k <= o.test_views; ++k) {
-    const double el = (k % 3 == 0) ? 0.0 : (k % 3 == 1 ? o.test_elevation_deg : -o.test_elevation_deg);
+    const double el =
+        (k % 3 == 0) ? 0.0 : (k % 3 == 1 ? o.test_elevation_deg : -o.test_elevation_deg);
     angles.push_back({360.0 * k / (o.test_views + 1), el});
   }
 

@@ -15,9 +15,9 @@ struct RigOptions {
   int train_views = 20;
   int test_views = 12;
   double fov_x_deg = 48.5;
-  double radius = 0;          // m; 0: the smallest radius ≥ min_radius at which the subject fits
+  double radius = 0;  // m; 0: the smallest radius ≥ min_radius at which the subject fits
   double min_radius = 1.5;
-  double margin = 0.04;       // fraction of the image kept free on every side (auto radius)
+  double margin = 0.04;  // fraction of the image kept free on every side (auto radius)
   double test_elevation_deg = 15;
   int width = 512, height = 512;
 };

@@ -78,9 +78,14 @@ Pattern make_pattern(PatternKind kind, ColorPicker& colors, Rng& rng, std::strin
       p.period = rng.uniform(0.025, 0.08);
       p.duty = rng.uniform(0.25, 0.5);
       break;
-    case PatternKind::kChecks: p.period = rng.uniform(0.03, 0.07); break;
-    case PatternKind::kNoise: p.feature = rng.uniform(0.03, 0.08); break;
-    case PatternKind::kSolid: break;
+    case PatternKind::kChecks:
+      p.period = rng.uniform(0.03, 0.07);
+      break;
+    case PatternKind::kNoise:
+      p.feature = rng.uniform(0.03, 0.08);
+      break;
+    case PatternKind::kSolid:
+      break;
   }
   return p;
 }
@@ -130,7 +135,8 @@ GarmentSpec make_garment(GarmentKind kind, PatternKind pattern, ColorPicker& col
       g.wrinkle = 0.0015;
       g.wrinkle_scale = 0.03;
       break;
-    case GarmentKind::kHair: break;  // set by make_hair
+    case GarmentKind::kHair:
+      break;  // set by make_hair
   }
   return g;
 }
@@ -165,13 +171,20 @@ std::string cm(double metres) {
 
 const char* garment_kind_name(GarmentKind kind) {
   switch (kind) {
-    case GarmentKind::kTShirt: return "t-shirt";
-    case GarmentKind::kLongSleeve: return "long-sleeve";
-    case GarmentKind::kTrousers: return "trousers";
-    case GarmentKind::kShorts: return "shorts";
-    case GarmentKind::kJacket: return "jacket";
-    case GarmentKind::kShoes: return "shoes";
-    case GarmentKind::kHair: return "hair";
+    case GarmentKind::kTShirt:
+      return "t-shirt";
+    case GarmentKind::kLongSleeve:
+      return "long-sleeve";
+    case GarmentKind::kTrousers:
+      return "trousers";
+    case GarmentKind::kShorts:
+      return "shorts";
+    case GarmentKind::kJacket:
+      return "jacket";
+    case GarmentKind::kShoes:
+      return "shoes";
+    case GarmentKind::kHair:
+      return "hair";
   }
   return "?";
 }
@@ -179,12 +192,17 @@ const char* garment_kind_name(GarmentKind kind) {
 int garment_label(GarmentKind kind) {
   switch (kind) {
     case GarmentKind::kTShirt:
-    case GarmentKind::kLongSleeve: return kUpper;
+    case GarmentKind::kLongSleeve:
+      return kUpper;
     case GarmentKind::kTrousers:
-    case GarmentKind::kShorts: return kLower;
-    case GarmentKind::kJacket: return kOuter;
-    case GarmentKind::kShoes: return kShoes;
-    case GarmentKind::kHair: return kHair;
+    case GarmentKind::kShorts:
+      return kLower;
+    case GarmentKind::kJacket:
+      return kOuter;
+    case GarmentKind::kShoes:
+      return kShoes;
+    case GarmentKind::kHair:
+      return kHair;
   }
   return kBackground;
 }
@@ -202,7 +220,9 @@ std::string GarmentSpec::describe() const {
   return out.str();
 }
 
-bool SubjectSpec::has(GarmentKind kind) const { return find(kind) != nullptr; }
+bool SubjectSpec::has(GarmentKind kind) const {
+  return find(kind) != nullptr;
+}
 
 const GarmentSpec* SubjectSpec::find(GarmentKind kind) const {
   for (const auto& g : garments) {

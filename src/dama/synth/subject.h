@@ -17,14 +17,15 @@ int garment_label(GarmentKind kind);  // core/labels.h id: upper, lower, outer, 
 struct GarmentSpec {
   GarmentKind kind = GarmentKind::kTShirt;
   Pattern pattern;
-  std::string color;          // palette name of the main colour
-  double offset = 0.008;      // metres from the body (before layering) where the fit is tight
-  double looseness = 0.01;    // metres of extra offset at hems / flare / volume
-  double wrinkle = 0.004;     // metres, wrinkle amplitude
+  std::string color;            // palette name of the main colour
+  double offset = 0.008;        // metres from the body (before layering) where the fit is tight
+  double looseness = 0.01;      // metres of extra offset at hems / flare / volume
+  double wrinkle = 0.004;       // metres, wrinkle amplitude
   double wrinkle_scale = 0.05;  // metres, wrinkle feature size
-  double length = 1.0;        // kind-specific: sleeve/leg coverage fraction, shoe height, hair length
-  double hem = 0.0;           // upper, outer: hem height above the hip joints; lower: waist above the pelvis joint
-  bool open_front = false;    // jackets
+  double length = 1.0;  // kind-specific: sleeve/leg coverage fraction, shoe height, hair length
+  double hem =
+      0.0;  // upper, outer: hem height above the hip joints; lower: waist above the pelvis joint
+  bool open_front = false;  // jackets
 
   int label() const { return garment_label(kind); }
   std::string describe() const;
@@ -37,13 +38,13 @@ struct SubjectSpec {
   // hip width (mapped onto the body model's shape parameters by the scene builder).
   double height = 0, girth = 0, shoulders = 0, hips = 0;
   // Pose around the A-pose, degrees.
-  double arm_down_deg = 45;     // shoulders lowered from the T-pose
+  double arm_down_deg = 45;  // shoulders lowered from the T-pose
   double elbow_bend_deg = 8;
-  double leg_spread_deg = 3;    // hips abducted
+  double leg_spread_deg = 3;  // hips abducted
   double knee_bend_deg = 2;
-  double yaw_deg = 0;           // whole-body turn about the vertical axis
+  double yaw_deg = 0;              // whole-body turn about the vertical axis
   std::vector<double> jitter_deg;  // small per-axis perturbations of the 21 body joints (63)
-  double skin_tone = 0.3;       // 0 light … 1 dark
+  double skin_tone = 0.3;          // 0 light … 1 dark
   Rgb skin{0.9, 0.7, 0.55};
   std::vector<GarmentSpec> garments;  // in stacking order, innermost first
 

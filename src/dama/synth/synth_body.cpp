@@ -28,10 +28,10 @@ at::Tensor perturb_rotation(const at::Tensor& aa, double sigma_rad, Rng& rng) {
   const double ax = rng.normal(), ay = rng.normal(), az = rng.normal();
   const double n = std::sqrt(ax * ax + ay * ay + az * az) + 1e-12;
   const double angle = std::abs(rng.normal(0, sigma_rad));
-  const at::Tensor noise = at::tensor({static_cast<float>(ax / n * angle),
-                                       static_cast<float>(ay / n * angle),
-                                       static_cast<float>(az / n * angle)},
-                                      at::kFloat);
+  const at::Tensor noise =
+      at::tensor({static_cast<float>(ax / n * angle), static_cast<float>(ay / n * angle),
+                  static_cast<float>(az / n * angle)},
+                 at::kFloat);
   const at::Tensor r = at::matmul(geometry::axis_angle_to_matrix(noise),
                                   geometry::axis_angle_to_matrix(aa.to(at::kFloat)));
   return geometry::matrix_to_axis_angle(r).contiguous();
@@ -60,7 +60,8 @@ body::BodyParams subject_body_params(const SubjectSpec& s) {
   set_joint(pose, kRightKnee, knee, 0, 0);
   for (int64_t j = 1; j <= 21 && static_cast<std::size_t>(3 * j) <= s.jitter_deg.size(); ++j) {
     const std::size_t k = static_cast<std::size_t>(3 * (j - 1));
-    set_joint(pose, j, s.jitter_deg[k] * kDeg, s.jitter_deg[k + 1] * kDeg, s.jitter_deg[k + 2] * kDeg);
+    set_joint(pose, j, s.jitter_deg[k] * kDeg, s.jitter_deg[k + 1] * kDeg,
+              s.jitter_deg[k + 2] * kDeg);
   }
   p.body_pose = pose;
   p.global_orient = at::tensor({0.f, static_cast<float>(s.yaw_deg * kDeg), 0.f}, at::kFloat);
@@ -80,8 +81,8 @@ BodySurface body_surface(const body::BodyModel& model, const body::BodyParams& p
 
 body::BodyParams fitted_body_params(const body::BodyParams& truth, const body::BodyModel& model,
                                     const FitNoise& noise, std::uint64_t seed) {
-  require(noise.rotation_deg >= 0 && noise.shape >= 0 && noise.translation >= 0,
-          "--fit-noise", "fitting noise must not be negative");
+  require(noise.rotation_deg >= 0 && noise.shape >= 0 && noise.translation >= 0, "--fit-noise",
+          "fitting noise must not be negative");
   body::BodyParams fit = truth;
   fit.betas = truth.betas.clone();
   fit.body_pose = truth.body_pose.clone();
@@ -92,7 +93,8 @@ body::BodyParams fitted_body_params(const body::BodyParams& truth, const body::B
   if (sigma > 0) {
     fit.global_orient = perturb_rotation(truth.global_orient, sigma, rng);
     for (int64_t j = 0; j < 21; ++j) {
-      fit.body_pose.narrow(0, 3 * j, 3).copy_(perturb_rotation(truth.body_pose.narrow(0, 3 * j, 3), sigma, rng));
+      fit.body_pose.narrow(0, 3 * j, 3)
+          .copy_(perturb_rotation(truth.body_pose.narrow(0, 3 * j, 3), sigma, rng));
     }
   }
   if (noise.shape > 0) {
@@ -100,7 +102,9 @@ body::BodyParams fitted_body_params(const body::BodyParams& truth, const body::B
             "shape fitting noise is defined for the built-in body only");
     // Relative errors of the physical quantities behind the built-in betas.
     const at::Tensor joints = model.rest_joints(truth);
-    auto width = [&](int64_t a, int64_t b) { return (joints[a] - joints[b]).norm().item<double>(); };
+    auto width = [&](int64_t a, int64_t b) {
+      return (joints[a] - joints[b]).norm().item<double>();
+    };
     const double stature = body::builtin_neutral_stature() + 0.1 * truth.betas[0].item<double>();
     const double girth = 1.0 + 0.1 * truth.betas[1].item<double>();
     const double steps[4] = {stature / 0.1, girth / 0.1,

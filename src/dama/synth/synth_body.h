@@ -19,9 +19,9 @@ body::BodyParams subject_body_params(const SubjectSpec& subject);
 BodySurface body_surface(const body::BodyModel& model, const body::BodyParams& params);
 
 struct FitNoise {
-  double rotation_deg = 3.0;  // per joint (global orient and the 21 body joints): random axis,
-                              // angle ~ |N(0, rotation_deg)|
-  double shape = 0.015;       // relative error of stature, girth, shoulder and hip width
+  double rotation_deg = 3.0;   // per joint (global orient and the 21 body joints): random axis,
+                               // angle ~ |N(0, rotation_deg)|
+  double shape = 0.015;        // relative error of stature, girth, shoulder and hip width
   double translation = 0.005;  // m, per axis (normal)
 };
 

@@ -2,6 +2,8 @@
 
 #include <ATen/ATen.h>
 
+#include <algorithm>
+#include <array>
 #include <chrono>
 
 #include "dama/body/builtin.h"
@@ -12,6 +14,7 @@
 #include "dama/io/dataset.h"
 #include "dama/io/image.h"
 #include "dama/io/mesh_io.h"
+#include "dama/io/npz.h"
 #include "dama/synth/scene.h"
 
 namespace fs = std::filesystem;
@@ -24,7 +27,9 @@ double seconds_since(Clock::time_point t) {
   return std::chrono::duration<double>(Clock::now() - t).count();
 }
 
-Json rgb_json(const Rgb& c) { return Json::array({c[0], c[1], c[2]}); }
+Json rgb_json(const Rgb& c) {
+  return Json::array({c[0], c[1], c[2]});
+}
 
 Json subject_json(const SubjectSpec& s) {
   Json garments = Json::array();
@@ -43,19 +48,47 @@ Json subject_json(const SubjectSpec& s) {
                         {"open_front", g.open_front},
                         {"description", g.describe()}});
   }
-  return {{"id", s.id},
-          {"seed", s.seed},
-          {"summary", s.summary()},
-          {"shape", {{"height", s.height}, {"girth", s.girth}, {"shoulders", s.shoulders}, {"hips", s.hips}}},
-          {"pose_deg",
-           {{"arms_down", s.arm_down_deg},
-            {"elbows", s.elbow_bend_deg},
-            {"legs_apart", s.leg_spread_deg},
-            {"knees", s.knee_bend_deg},
-            {"yaw", s.yaw_deg}}},
-          {"skin_tone", s.skin_tone},
-          {"skin_rgb", rgb_json(s.skin)},
-          {"garments", garments}};
+  return {
+      {"id", s.id},
+      {"seed", s.seed},
+      {"summary", s.summary()},
+      {"shape",
+       {{"height", s.height}, {"girth", s.girth}, {"shoulders", s.shoulders}, {"hips", s.hips}}},
+      {"pose_deg",
+       {{"arms_down", s.arm_down_deg},
+        {"elbows", s.elbow_bend_deg},
+        {"legs_apart", s.leg_spread_deg},
+        {"knees", s.knee_bend_deg},
+        {"yaw", s.yaw_deg}}},
+      {"skin_tone", s.skin_tone},
+      {"skin_rgb", rgb_json(s.skin)},
+      {"garments", garments}};
+}
+
+// (F) uint8: for each face of the unrefined body, the label of the outermost layer above it (skin
+// where no garment is), by majority over its refined child faces (ties: the outer label).
+at::Tensor body_face_labels(const DressedAvatar& avatar, int64_t coarse_faces) {
+  const int64_t refined = avatar.body.num_faces;
+  const int64_t children = refined / coarse_faces;
+  std::vector<std::uint8_t> outermost(static_cast<std::size_t>(refined), kSkin);
+  for (const GarmentMesh& g : avatar.garments) {  // innermost first
+    for (const int64_t f : g.base_face) outermost[f] = static_cast<std::uint8_t>(g.label());
+  }
+  const std::vector<int>& order = default_layer_order();
+  auto rank = [&order](int label) {
+    return std::find(order.begin(), order.end(), label) - order.begin();
+  };
+  at::Tensor labels = at::empty({coarse_faces}, at::kByte);
+  for (int64_t f = 0; f < coarse_faces; ++f) {
+    std::array<int, kNumLabels> votes{};
+    for (int64_t c = f * children; c < (f + 1) * children; ++c) ++votes[outermost[c]];
+    int best = kSkin;
+    for (int l = 1; l < kNumLabels; ++l) {
+      if (votes[l] > votes[best] || (votes[l] == votes[best] && rank(l) > rank(best))) best = l;
+    }
+    labels[f] = static_cast<std::uint8_t>(best);
+  }
+  return labels;
 }
 
 }  // namespace
@@ -75,7 +108,8 @@ SynthReport synthesize(const SynthOptions& o, const fs::path& out) {
   builtin.target_faces = o.body_faces;
   const body::BodyModel model = body::make_builtin_body(builtin);
   const body::BodyParams truth = subject_body_params(subject);
-  const body::BodyParams fitted = fitted_body_params(truth, model, o.fit_noise, o.seed ^ (0x5eedull + subject.id));
+  const body::BodyParams fitted =
+      fitted_body_params(truth, model, o.fit_noise, o.seed ^ (0x5eedull + subject.id));
   const BodySurface surface = body_surface(model, truth);
   report.seconds_body = seconds_since(t);
 
@@ -136,13 +170,15 @@ SynthReport synthesize(const SynthOptions& o, const fs::path& out) {
     body_mesh.faces = surface.faces;
     io::write_ply_mesh(out / "gt" / "body.ply", body_mesh);
   }
+  io::write_npy(out / "gt" / "face_labels.npy", body_face_labels(avatar, surface.faces.size(0)));
   const std::uint64_t sample_seed = o.seed * 1000003ull + static_cast<std::uint64_t>(subject.id);
   for (std::size_t i = 0; i < avatar.garments.size(); ++i) {
     const GarmentMesh& g = avatar.garments[i];
     const std::string name = label_name(g.label());
     const ColoredMesh cm{g.mesh, avatar.garment_colors[i]};
     write_colored_mesh(out / "gt" / (name + ".ply"), cm);
-    write_samples(out / "gt" / ("samples_" + name + ".ply"), sample_surface(cm, o.samples, sample_seed + 17 * (i + 1)));
+    write_samples(out / "gt" / ("samples_" + name + ".ply"),
+                  sample_surface(cm, o.samples, sample_seed + 17 * (i + 1)));
   }
   const ColoredMesh skin = skin_surface(avatar);
   write_colored_mesh(out / "gt" / "skin.ply", skin);
@@ -154,23 +190,28 @@ SynthReport synthesize(const SynthOptions& o, const fs::path& out) {
   write_samples(out / "gt" / "samples_full.ply",
                 select_samples(all, visible_samples(all, render_face, cameras, images)));
 
-  Json synth = {{"version", 1},
-                {"subject", subject_json(subject)},
-                {"rig",
-                 {{"radius_m", rig.radius},
-                  {"target", Json::array({rig.target.x, rig.target.y, rig.target.z})},
-                  {"fov_x_deg", rig_options.fov_x_deg},
-                  {"train_views", rig_options.train_views},
-                  {"test_views", rig_options.test_views},
-                  {"test_elevation_deg", rig_options.test_elevation_deg}}},
-                {"render", {{"resolution", o.resolution}, {"supersample", o.supersample}, {"background", "white"}}},
-                {"fit_noise",
-                 {{"rotation_deg", o.fit_noise.rotation_deg},
-                  {"shape", o.fit_noise.shape},
-                  {"translation_m", o.fit_noise.translation}}},
-                {"layering", {{"check", report.layering}, {"repair_rounds", avatar.repairs}, {"min_gap_m", o.dress.min_gap}}},
-                {"body_faces", report.body_faces},
-                {"garment_faces", report.garment_faces}};
+  Json synth = {
+      {"version", 1},
+      {"subject", subject_json(subject)},
+      {"rig",
+       {{"radius_m", rig.radius},
+        {"target", Json::array({rig.target.x, rig.target.y, rig.target.z})},
+        {"fov_x_deg", rig_options.fov_x_deg},
+        {"train_views", rig_options.train_views},
+        {"test_views", rig_options.test_views},
+        {"test_elevation_deg", rig_options.test_elevation_deg}}},
+      {"render",
+       {{"resolution", o.resolution}, {"supersample", o.supersample}, {"background", "white"}}},
+      {"fit_noise",
+       {{"rotation_deg", o.fit_noise.rotation_deg},
+        {"shape", o.fit_noise.shape},
+        {"translation_m", o.fit_noise.translation}}},
+      {"layering",
+       {{"check", report.layering},
+        {"repair_rounds", avatar.repairs},
+        {"min_gap_m", o.dress.min_gap}}},
+      {"body_faces", report.body_faces},
+      {"garment_faces", report.garment_faces}};
   write_json(out / "synth.json", synth);
   io::write_scene_json(dataset);
   report.seconds_write = seconds_since(t);

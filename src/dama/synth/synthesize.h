@@ -21,20 +21,20 @@ struct SynthOptions {
   int subject = 0;
   std::uint64_t seed = 0;
   int resolution = 512;
-  int supersample = 3;        // RGB anti-aliasing: supersample² samples per pixel
-  RigOptions rig;             // width/height are taken from `resolution`
+  int supersample = 3;  // RGB anti-aliasing: supersample² samples per pixel
+  RigOptions rig;       // width/height are taken from `resolution`
   FitNoise fit_noise;
-  int64_t samples = 100000;   // points per samples_*.ply (before the visibility filter of full)
-  int64_t body_faces = 30000; // built-in body template size
+  int64_t samples = 100000;    // points per samples_*.ply (before the visibility filter of full)
+  int64_t body_faces = 30000;  // built-in body template size
   DressOptions dress;
 };
 
 struct SynthReport {
-  std::string subject;       // one-line description
-  double radius = 0;         // camera distance used (m)
+  std::string subject;  // one-line description
+  double radius = 0;    // camera distance used (m)
   int64_t body_faces = 0, garment_faces = 0;
   int repairs = 0;
-  std::string layering;      // the passing check's summary
+  std::string layering;  // the passing check's summary
   double seconds_body = 0, seconds_dress = 0, seconds_render = 0, seconds_write = 0;
 };
 

@@ -1,0 +1,240 @@
+// dama bench: synthesise subjects, reconstruct each with DAMA and its ablations, evaluate, and
+// write Markdown tables shaped like the paper's. Finished runs are not redone.
+#include <chrono>
+#include <cmath>
+#include <cstdio>
+#include <filesystem>
+#include <map>
+#include <memory>
+#include <sstream>
+
+#include "command.h"
+#include "dama/avatar/layered_avatar.h"
+#include "dama/core/atomic_write.h"
+#include "dama/core/error.h"
+#include "dama/core/json.h"
+#include "dama/core/labels.h"
+#include "dama/core/log.h"
+#include "dama/eval/evaluate.h"
+#include "dama/recon/reconstruct.h"
+#include "dama/synth/synthesize.h"
+
+namespace fs = std::filesystem;
+
+namespace {
+
+struct Args {
+  std::string subjects = "0-2";
+  std::string preset = "fast";
+  int res = 256;
+  std::string out = "results";
+  std::string variants = "dama,signed,free,no_label_smoothness,no_stage2";
+};
+
+struct Variant {
+  std::string name, description;
+  void (*apply)(dama::recon::ReconConfig&);
+};
+
+const std::vector<Variant>& all_variants() {
+  static const std::vector<Variant> v = {
+      {"dama", "DAMA (positive offsets)", [](dama::recon::ReconConfig&) {}},
+      {"signed", "barycentric + signed offset",
+       [](dama::recon::ReconConfig& c) { c.mean_param = "signed"; }},
+      {"free", "free xyz", [](dama::recon::ReconConfig& c) { c.mean_param = "free"; }},
+      {"no_label_smoothness", "without L_l",
+       [](dama::recon::ReconConfig& c) { c.stage1.lambda_label = 0; }},
+      {"no_stage2", "without stage 2",
+       [](dama::recon::ReconConfig& c) { c.stage2.enabled = false; }},
+  };
+  return v;
+}
+
+std::vector<std::string> split(const std::string& s, char sep) {
+  std::vector<std::string> out;
+  std::stringstream in(s);
+  std::string item;
+  while (std::getline(in, item, sep)) {
+    if (!item.empty()) out.push_back(item);
+  }
+  return out;
+}
+
+// "0-4" or "0,2,5" → subject ids.
+std::vector<int> parse_subjects(const std::string& s) {
+  std::vector<int> ids;
+  try {
+    for (const auto& part : split(s, ',')) {
+      const auto dash = part.find('-');
+      const int a = std::stoi(part.substr(0, dash));
+      const int b = dash == std::string::npos ? a : std::stoi(part.substr(dash + 1));
+      for (int k = a; k <= b; ++k) ids.push_back(k);
+    }
+  } catch (const std::exception&) {
+    throw dama::Error("--subjects",
+                      "expected a range like 0-4 or a list like 0,2,5, got '" + s + "'");
+  }
+  dama::require(!ids.empty(), "--subjects", "no subjects");
+  return ids;
+}
+
+const Variant& find_variant(const std::string& name) {
+  for (const auto& v : all_variants()) {
+    if (v.name == name) return v;
+  }
+  throw dama::Error("--variants", "unknown variant '" + name + "'");
+}
+
+double seconds_since(std::chrono::steady_clock::time_point t) {
+  return std::chrono::duration<double>(std::chrono::steady_clock::now() - t).count();
+}
+
+// Synthesises (if needed), reconstructs (if needed, resuming) and evaluates one run; returns
+// {metrics, summary, wall seconds}.
+dama::Json run_one(const Args& a, int subject, const Variant& v) {
+  const fs::path data = fs::path(a.out) / "data" / ("subject_" + std::to_string(subject));
+  if (!fs::exists(data / "synth.json")) {
+    dama::synth::SynthOptions s;
+    s.subject = subject;
+    s.resolution = a.res;
+    dama::synth::synthesize(s, data);
+  }
+  const fs::path run = fs::path(a.out) / "runs" / ("subject_" + std::to_string(subject)) / v.name;
+  const fs::path record = run / "bench.json";
+  if (fs::exists(record)) return dama::read_json(record);
+  dama::log_info("bench: subject ", subject, ", ", v.description);
+  const auto start = std::chrono::steady_clock::now();
+  dama::recon::ReconstructOptions o;
+  o.data = data;
+  o.out = run;
+  o.config = dama::recon::preset_config(a.preset);
+  v.apply(o.config);
+  o.resume = fs::exists(run / "config.json");
+  dama::recon::reconstruct(o);
+  const double wall = seconds_since(start);
+  const dama::eval::EvalResult m = dama::eval::evaluate(dama::avatar::load_avatar(run), data);
+  const dama::Json j = {{"subject", subject},
+                        {"variant", v.name},
+                        {"reconstruct_seconds", wall},
+                        {"metrics", dama::eval::to_json(m)},
+                        {"summary", dama::read_json(run / "summary.json")}};
+  dama::write_json(record, j);
+  return j;
+}
+
+// Mean over subjects of a number at `path` (JSON pointer) in each run; NaN when absent.
+double mean_of(const std::vector<dama::Json>& runs, const std::string& pointer) {
+  double sum = 0;
+  int n = 0;
+  for (const auto& r : runs) {
+    const dama::Json::json_pointer p(pointer);
+    if (!r.contains(p) || !r.at(p).is_number()) continue;
+    sum += r.at(p).get<double>();
+    ++n;
+  }
+  return n ? sum / n : std::nan("");
+}
+
+std::string cell(double x, int digits) {
+  if (std::isnan(x)) return "n/a";
+  char buf[64];
+  std::snprintf(buf, sizeof buf, "%.*f", digits, x);
+  return buf;
+}
+
+using Runs = std::map<std::string, std::vector<dama::Json>>;  // variant → one record per subject
+
+std::string tables(const Args& a, const std::vector<int>& subjects, const Runs& runs) {
+  std::ostringstream md;
+  md << "# dama bench\n\nCommand: `dama bench --subjects " << a.subjects << " --preset " << a.preset
+     << " --res " << a.res << " --variants " << a.variants << " --out " << a.out
+     << "`\n\nMeans over " << subjects.size() << " synthetic subjects (" << a.subjects
+     << "), test views at " << a.res << "². LPIPS: "
+     << "n/a (no LPIPS weights). Penetration of all Gaussian means into the posed fitted body.\n\n";
+  auto runs_of = [&runs](const std::string& variant) -> const std::vector<dama::Json>* {
+    const auto it = runs.find(variant);
+    return it == runs.end() ? nullptr : &it->second;
+  };
+  if (const auto* r = runs_of("dama")) {
+    md << "## Table 1: full avatar\n\n| method | PSNR ↑ | SSIM ↑ | LPIPS ↓ | CD (mm) ↓ | PR (%) ↓ "
+          "| PD (mm) ↓ | "
+          "reconstruct (s) |\n| --- | ---: | ---: | ---: | ---: | ---: | ---: | ---: |\n"
+       << "| DAMA | " << cell(mean_of(*r, "/metrics/psnr"), 2) << " | "
+       << cell(mean_of(*r, "/metrics/ssim"), 4) << " | n/a | "
+       << cell(mean_of(*r, "/metrics/chamfer/mean_mm"), 2) << " | "
+       << cell(mean_of(*r, "/metrics/penetration_paper/rate_percent"), 2) << " | "
+       << cell(mean_of(*r, "/metrics/penetration_paper/depth_mm"), 2) << " | "
+       << cell(mean_of(*r, "/reconstruct_seconds"), 0) << " |\n\n"
+       << "The plain 2DGS baseline row is missing: that baseline is not implemented yet.\n\n";
+    md << "## Table 2: per garment (DAMA)\n\n| layer | CD (mm) ↓ | subjects with it |\n| --- | "
+          "---: | ---: |\n";
+    for (int label : dama::default_layer_order()) {
+      const std::string name = dama::label_name(label);
+      int n = 0;
+      for (const auto& x : *r)
+        n += x.contains(dama::Json::json_pointer("/metrics/layers/" + name)) ? 1 : 0;
+      if (n == 0) continue;
+      md << "| " << name << " | "
+         << cell(mean_of(*r, "/metrics/layers/" + name + "/chamfer/mean_mm"), 2) << " | " << n
+         << " |\n";
+    }
+    md << "\n";
+  }
+  md << "## Table 3: representation ablation\n\n| mean parameterisation | PSNR ↑ | CD (mm) ↓ | PR "
+        "(%) ↓ | PD (mm) ↓ | "
+        "PR exact (%) ↓ | reconstruct (s) |\n| --- | ---: | ---: | ---: | ---: | ---: | ---: |\n";
+  for (const std::string v : {"dama", "signed", "free"}) {
+    const auto* r = runs_of(v);
+    if (!r) continue;
+    md << "| " << find_variant(v).description << " | " << cell(mean_of(*r, "/metrics/psnr"), 2)
+       << " | " << cell(mean_of(*r, "/metrics/chamfer/mean_mm"), 2) << " | "
+       << cell(mean_of(*r, "/metrics/penetration_paper/rate_percent"), 2) << " | "
+       << cell(mean_of(*r, "/metrics/penetration_paper/depth_mm"), 2) << " | "
+       << cell(mean_of(*r, "/metrics/penetration_exact/rate_percent"), 2) << " | "
+       << cell(mean_of(*r, "/reconstruct_seconds"), 0) << " |\n";
+  }
+  md << "\n## Table 4: segmentation ablation\n\n| variant | mIoU ↑ | mAcc ↑ | mF1 ↑ | face mIoU "
+        "after stage 1 | after "
+        "stage 2 |\n| --- | ---: | ---: | ---: | ---: | ---: |\n";
+  for (const std::string v : {"dama", "no_label_smoothness", "no_stage2"}) {
+    const auto* r = runs_of(v);
+    if (!r) continue;
+    md << "| " << find_variant(v).description << " | " << cell(mean_of(*r, "/metrics/miou"), 4)
+       << " | " << cell(mean_of(*r, "/metrics/macc"), 4) << " | "
+       << cell(mean_of(*r, "/metrics/mf1"), 4) << " | "
+       << cell(mean_of(*r, "/summary/stage1_face_miou"), 4) << " | "
+       << cell(mean_of(*r, "/summary/stage2_face_miou"), 4) << " |\n";
+  }
+  return md.str();
+}
+
+void run(const Args& a) {
+  const std::vector<int> subjects = parse_subjects(a.subjects);
+  std::vector<const Variant*> variants;
+  for (const auto& name : split(a.variants, ',')) variants.push_back(&find_variant(name));
+  Runs runs;
+  for (int s : subjects) {
+    for (const Variant* v : variants) runs[v->name].push_back(run_one(a, s, *v));
+  }
+  const std::string md = tables(a, subjects, runs);
+  dama::write_file_atomic(fs::path(a.out) / "tables.md", md);
+  std::fputs(md.c_str(), stdout);
+}
+
+void setup(CLI::App& cmd) {
+  auto a = std::make_shared<Args>();
+  cmd.add_option("--subjects", a->subjects,
+                 "subject ids: a range 0-4 or a list 0,2,5 (default 0-2)");
+  cmd.add_option("--preset", a->preset, "reconstruction preset (default fast)");
+  cmd.add_option("--res", a->res, "image resolution of the synthesised data (default 256)");
+  cmd.add_option("--out", a->out, "results directory (default results)");
+  cmd.add_option(
+      "--variants", a->variants,
+      "comma-separated: dama, signed, free, no_label_smoothness, no_stage2 (default all)");
+  cmd.callback([a] { run(*a); });
+}
+
+const dama::cli::Registration reg(
+    "bench", "reconstruct synthetic subjects with DAMA and its ablations; tables", setup);
+
+}  // namespace

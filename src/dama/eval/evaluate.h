@@ -1,0 +1,46 @@
+#pragma once
+// Every metric of the paper for one avatar against one dataset (test views and, when present,
+// the ground truth under gt/): image quality, Chamfer distance, penetration, layer order and
+// segmentation. The result is JSON and a Markdown table.
+#include <filesystem>
+#include <map>
+#include <optional>
+#include <string>
+
+#include "dama/avatar/layered_avatar.h"
+#include "dama/core/json.h"
+#include "dama/eval/metrics.h"
+
+namespace dama::eval {
+
+struct EvalOptions {
+  std::string lpips_model;  // TorchScript LPIPS module: forward(a, b) with (1,3,H,W) in [−1,1]
+  std::string body_model_path;  // overrides the avatar's SMPL-X path when set
+  std::string renders_dir;      // when set: <view>_rgb.png and <view>_labels.png per test view
+};
+
+struct LayerMetrics {
+  std::optional<ChamferResult> chamfer;  // vs gt/samples_<label>.ply when present
+  double order_violation_percent = 0;    // Gaussians below a lower layer's on the same face
+  std::int64_t gaussians = 0;
+};
+
+struct EvalResult {
+  int test_views = 0;
+  double psnr = 0, ssim = 0;
+  std::optional<double> lpips;           // only with EvalOptions::lpips_model
+  std::optional<ChamferResult> chamfer;  // all Gaussians vs gt/samples_full.ply
+  PenetrationResult penetration_paper, penetration_exact;
+  double miou = 0, macc = 0, mf1 = 0;
+  std::map<std::string, LayerMetrics> layers;  // by layer name
+};
+
+// Renders the avatar in its own body pose from every test view of the dataset at the data's
+// resolution, composited on white, and compares.
+EvalResult evaluate(const avatar::LayeredAvatar& avatar, const std::filesystem::path& data,
+                    const EvalOptions& options = {});
+
+Json to_json(const EvalResult& result);
+std::string to_markdown(const EvalResult& result);
+
+}  // namespace dama::eval

@@ -1,0 +1,129 @@
+#include "dama/eval/metrics.h"
+
+#include <ATen/ATen.h>
+
+#include <cmath>
+#include <limits>
+
+#include "dama/core/error.h"
+#include "dama/geometry/knn.h"
+#include "dama/geometry/mesh_distance.h"
+#include "dama/geometry/trimesh.h"
+
+namespace dama::eval {
+
+double psnr(const at::Tensor& image, const at::Tensor& reference) {
+  require(image.sizes() == reference.sizes(), "psnr", "images differ in size");
+  const double mse =
+      (image.to(at::kDouble) - reference.to(at::kDouble)).pow(2).mean().item<double>();
+  return mse > 0 ? 10.0 * std::log10(1.0 / mse) : std::numeric_limits<double>::infinity();
+}
+
+namespace {
+
+double mean_nearest_mm(const at::Tensor& from, const at::Tensor& to) {
+  const geometry::PointIndex index(to.to(at::kFloat).contiguous());
+  const auto [idx, d2] = index.knn(from.to(at::kFloat).contiguous(), 1);
+  return 1000.0 * d2.to(at::kDouble).sqrt().mean().item<double>();
+}
+
+}  // namespace
+
+ChamferResult chamfer(const at::Tensor& a, const at::Tensor& b) {
+  require(a.size(0) > 0 && b.size(0) > 0, "chamfer", "empty point set");
+  ChamferResult r;
+  r.a_to_b_mm = mean_nearest_mm(a, b);
+  r.b_to_a_mm = mean_nearest_mm(b, a);
+  r.mean_mm = 0.5 * (r.a_to_b_mm + r.b_to_a_mm);
+  return r;
+}
+
+PenetrationResult penetration_from_distances(const at::Tensor& d) {
+  PenetrationResult r;
+  r.points = d.numel();
+  const auto inside = d < 0;
+  r.penetrating = inside.sum().item<std::int64_t>();
+  if (r.points > 0) r.rate_percent = 100.0 * r.penetrating / r.points;
+  if (r.penetrating > 0)
+    r.depth_mm = -1000.0 * d.masked_select(inside).to(at::kDouble).mean().item<double>();
+  return r;
+}
+
+PenetrationResult penetration_paper(const at::Tensor& points, const at::Tensor& vertices,
+                                    const at::Tensor& faces) {
+  const auto v = vertices.to(at::kFloat).contiguous();
+  const auto centres = geometry::face_centres(v, faces);
+  const auto normals = geometry::face_normals(v, faces);
+  const geometry::PointIndex index(centres);
+  const auto p = points.to(at::kFloat).contiguous();
+  const auto k = index.nearest(p);
+  const auto d = ((p.to(at::kDouble) - centres.index_select(0, k).to(at::kDouble)) *
+                  normals.index_select(0, k).to(at::kDouble))
+                     .sum(1);
+  return penetration_from_distances(d);
+}
+
+PenetrationResult penetration_exact(const at::Tensor& points, const at::Tensor& vertices,
+                                    const at::Tensor& faces) {
+  const geometry::MeshDistance distance(vertices.to(at::kDouble), faces);
+  return penetration_from_distances(distance.signed_distance(points.to(at::kDouble)));
+}
+
+Confusion::Confusion(int classes)
+    : classes_(classes), matrix_(at::zeros({classes, classes}, at::kLong)) {}
+
+void Confusion::add(const at::Tensor& predicted, const at::Tensor& truth) {
+  require(predicted.sizes() == truth.sizes(), "confusion", "label images differ in size");
+  const auto p = predicted.to(at::kLong).reshape(-1), t = truth.to(at::kLong).reshape(-1);
+  require(p.numel() == 0 ||
+              (p.min().item<std::int64_t>() >= 0 && p.max().item<std::int64_t>() < classes_ &&
+               t.min().item<std::int64_t>() >= 0 && t.max().item<std::int64_t>() < classes_),
+          "confusion", "label outside 0.." + std::to_string(classes_ - 1));
+  matrix_ += at::bincount(t * classes_ + p, {}, classes_ * classes_).view({classes_, classes_});
+}
+
+std::vector<double> Confusion::iou_per_class() const {
+  const auto m = matrix_.to(at::kDouble);
+  const auto tp = m.diagonal(), truth = m.sum(1), pred = m.sum(0);
+  std::vector<double> out(classes_);
+  for (int c = 0; c < classes_; ++c) {
+    const double u = truth[c].item<double>() + pred[c].item<double>() - tp[c].item<double>();
+    out[c] = u > 0 ? tp[c].item<double>() / u : std::nan("");
+  }
+  return out;
+}
+
+namespace {
+
+// Mean over foreground classes present in truth or prediction of f(tp, truth, pred).
+template <typename F>
+double class_mean(const at::Tensor& matrix, int classes, F f) {
+  const auto m = matrix.to(at::kDouble);
+  const auto tp = m.diagonal(), truth = m.sum(1), pred = m.sum(0);
+  double sum = 0;
+  int n = 0;
+  for (int c = 1; c < classes; ++c) {
+    const double t = truth[c].item<double>(), p = pred[c].item<double>();
+    if (t + p == 0) continue;
+    sum += f(tp[c].item<double>(), t, p);
+    ++n;
+  }
+  return n ? sum / n : std::nan("");
+}
+
+}  // namespace
+
+double Confusion::miou() const {
+  return class_mean(matrix_, classes_,
+                    [](double tp, double t, double p) { return tp / (t + p - tp); });
+}
+double Confusion::macc() const {
+  return class_mean(matrix_, classes_,
+                    [](double tp, double t, double) { return t > 0 ? tp / t : 0.0; });
+}
+double Confusion::mf1() const {
+  return class_mean(matrix_, classes_,
+                    [](double tp, double t, double p) { return 2 * tp / (t + p); });
+}
+
+}  // namespace dama::eval

@@ -1,0 +1,84 @@
+#include <gtest/gtest.h>
+#include <torch/torch.h>
+
+#include <cmath>
+
+#include "dama/eval/metrics.h"
+#include "dama/geometry/primitives.h"
+
+using namespace dama;
+
+namespace {
+
+// (n², 3) points of a planar grid z = 0 with `spacing` metres between neighbours.
+at::Tensor grid(int n, double spacing) {
+  const at::Tensor t = torch::arange(n, at::kDouble) * spacing;
+  const auto xy = torch::meshgrid({t, t}, "ij");
+  return torch::stack({xy[0].reshape(-1), xy[1].reshape(-1), torch::zeros({n * n}, at::kDouble)}, 1)
+      .to(at::kFloat);
+}
+
+}  // namespace
+
+TEST(Metrics, PsnrOfAKnownError) {
+  const at::Tensor a = torch::full({8, 8, 3}, 0.5f);
+  EXPECT_NEAR(eval::psnr(a + 0.1f, a), 20.0, 1e-4);  // MSE 0.01
+  EXPECT_TRUE(std::isinf(eval::psnr(a, a)));
+}
+
+TEST(Metrics, ChamferIsZeroForIdenticalSetsAndTheShiftForAShiftedGrid) {
+  const at::Tensor p = grid(30, 0.01);
+  EXPECT_NEAR(eval::chamfer(p, p).mean_mm, 0.0, 1e-9);
+  const at::Tensor shifted = p + torch::tensor({0.f, 0.f, 0.004f});  // 4 mm off the plane
+  const auto c = eval::chamfer(p, shifted);
+  EXPECT_NEAR(c.mean_mm, 4.0, 1e-3);
+  EXPECT_NEAR(c.a_to_b_mm, 4.0, 1e-3);
+  EXPECT_NEAR(c.b_to_a_mm, 4.0, 1e-3);
+  // One-sided: a subset of the grid is 0 away from the grid, the grid is not from the subset.
+  const auto half = eval::chamfer(p.slice(0, 0, 450), p);
+  EXPECT_NEAR(half.a_to_b_mm, 0.0, 1e-9);
+  EXPECT_GT(half.b_to_a_mm, 10.0);
+}
+
+TEST(Metrics, PenetrationOfPointsAroundASphere) {
+  const geometry::TriMesh sphere = geometry::make_icosphere(5, 0.3);
+  // 300 directions; 90 points 10 mm inside, 210 points 5 mm outside.
+  torch::manual_seed(0);
+  const at::Tensor dirs = torch::nn::functional::normalize(
+      torch::randn({300, 3}, at::kDouble), torch::nn::functional::NormalizeFuncOptions().dim(1));
+  at::Tensor radius = torch::full({300, 1}, 0.305, at::kDouble);
+  radius.slice(0, 0, 90).fill_(0.29);
+  const at::Tensor points = (dirs * radius).to(at::kFloat);
+  for (const auto& r : {eval::penetration_paper(points, sphere.vertices, sphere.faces),
+                        eval::penetration_exact(points, sphere.vertices, sphere.faces)}) {
+    EXPECT_EQ(r.points, 300);
+    EXPECT_EQ(r.penetrating, 90);
+    EXPECT_NEAR(r.rate_percent, 30.0, 1e-9);
+    // The tessellated sphere lies within 0.1 mm inside the true one at level 5 (r = 0.3 m).
+    EXPECT_NEAR(r.depth_mm, 10.0, 0.15);
+  }
+  const auto none = eval::penetration_exact(points.slice(0, 90), sphere.vertices, sphere.faces);
+  EXPECT_EQ(none.penetrating, 0);
+  EXPECT_EQ(none.depth_mm, 0.0);
+}
+
+TEST(Metrics, SegmentationScoresOfKnownOverlaps) {
+  // Truth: left half label 1, right half label 2 (4×4). Prediction: label 1 spills one column
+  // into label 2's half.
+  at::Tensor truth = torch::zeros({4, 4}, at::kLong);
+  truth.slice(1, 0, 2).fill_(1);
+  truth.slice(1, 2, 4).fill_(2);
+  at::Tensor pred = truth.clone();
+  pred.select(1, 2).fill_(1);
+  eval::Confusion c(3);
+  c.add(pred, truth);
+  // IoU(1) = 8/12, IoU(2) = 4/8; Acc(1) = 1, Acc(2) = 0.5; F1(1) = 2·8/(12+8), F1(2) = 2·4/(4+8).
+  EXPECT_NEAR(c.miou(), (8.0 / 12 + 4.0 / 8) / 2, 1e-12);
+  EXPECT_NEAR(c.macc(), (1.0 + 0.5) / 2, 1e-12);
+  EXPECT_NEAR(c.mf1(), (16.0 / 20 + 8.0 / 12) / 2, 1e-12);
+  const auto iou = c.iou_per_class();
+  EXPECT_NEAR(iou[1], 8.0 / 12, 1e-12);
+  EXPECT_NEAR(iou[2], 0.5, 1e-12);
+  EXPECT_TRUE(std::isnan(iou[0]) || iou[0] >= 0);  // background is not part of the means
+  EXPECT_THROW(c.add(pred, truth.slice(0, 0, 2)), std::exception);
+}

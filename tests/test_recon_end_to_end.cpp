@@ -1,0 +1,134 @@
+// The whole pipeline through the command line, on a tiny synthetic scene: synth → reconstruct
+// (test preset) → eval, and a run killed mid-stage then resumed, which must reproduce the
+// uninterrupted run's files exactly.
+#include <gtest/gtest.h>
+#include <signal.h>
+
+#include <chrono>
+#include <cstdlib>
+#include <fstream>
+#include <iterator>
+#include <thread>
+
+#include "dama/core/json.h"
+#include "support/test_support.h"
+
+namespace fs = std::filesystem;
+using namespace dama;
+
+namespace {
+
+const std::string kDama = DAMA_BINARY;
+
+int run(const std::string& args) {
+  return std::system((kDama + " --quiet " + args + " > /dev/null 2>&1").c_str());
+}
+
+std::string bytes_of(const fs::path& p) {
+  std::ifstream in(p, std::ios::binary);
+  return {std::istreambuf_iterator<char>(in), std::istreambuf_iterator<char>()};
+}
+
+// One tiny scene and one uninterrupted reconstruction, shared by the checks below.
+struct Pipeline {
+  test::TempDir dir{"dama_e2e"};
+  fs::path data = dir / "data", avatar = dir / "avatar", config = dir / "config.json";
+  Pipeline() {
+    // No fitting noise: the label-lifting check below measures lifting, not the body fit.
+    EXPECT_EQ(run("synth --subject 1 --res 256 --train-views 6 --test-views 2 --samples 3000 "
+                  "--fit-noise-deg 0 --fit-noise-shape 0 --fit-noise-transl 0 --out " +
+                  data.string()),
+              0);
+    // At 96² (the preset's) a one-pixel rasterizer filter is a large share of an arm's width.
+    std::ofstream(config) << R"({"resolution": 256, "checkpoint_every": 10})";
+    EXPECT_EQ(run("reconstruct --preset test --config " + config.string() + " --data " +
+                  data.string() + " --out " + avatar.string()),
+              0);
+  }
+};
+
+void expect_complete_avatar_with_lifted_labels(const Pipeline& p) {
+  for (const char* f :
+       {"avatar.json", "config.json", "body.npz", "summary.json", "export/posed/full.ply",
+        "export/canonical/full.ply", "renders/test_000_full.png"}) {
+    EXPECT_TRUE(fs::exists(p.avatar / f)) << f;
+  }
+  const Json summary = read_json(p.avatar / "summary.json");
+  // Labels where the body is seen, per face against the truth, and over whole images (which also
+  // counts the gap between loose garment silhouettes and the body-tight stage-1 Gaussians).
+  EXPECT_GE(summary.at("stage1_train_view_miou_on_body").get<double>(), 0.9);
+  EXPECT_GE(summary.at("stage1_face_miou").get<double>(), 0.9);
+  EXPECT_GE(summary.at("stage1_train_view_miou").get<double>(), 0.8);
+}
+
+void expect_no_penetration(const Pipeline& p) {
+  const fs::path metrics = p.dir / "metrics.json";
+  ASSERT_EQ(run("eval --avatar " + p.avatar.string() + " --data " + p.data.string() + " --out " +
+                metrics.string()),
+            0);
+  const Json m = read_json(metrics);
+  EXPECT_EQ(m.at("penetration_paper").at("penetrating").get<int64_t>(), 0);
+  EXPECT_EQ(m.at("penetration_exact").at("penetrating").get<int64_t>(), 0);
+  EXPECT_GT(m.at("penetration_paper").at("points").get<int64_t>(), 1000);
+  EXPECT_GT(m.at("psnr").get<double>(), 15.0);
+  EXPECT_EQ(m.at("lpips").get<std::string>(), "n/a (no LPIPS weights)");
+  for (const auto& [name, layer] : m.at("layers").items()) {
+    EXPECT_EQ(layer.at("order_violation_percent").get<double>(), 0.0) << name;
+  }
+}
+
+void expect_killed_run_resumes_to_the_same_avatar(const Pipeline& p) {
+  const fs::path out = p.dir / "resumed";
+  const std::string cmd = kDama + " --quiet reconstruct --preset test --config " +
+                          p.config.string() + " --data " + p.data.string() + " --out " +
+                          out.string();
+  const fs::path pid_file = p.dir / "pid";
+  ASSERT_EQ(std::system((cmd + " > /dev/null 2>&1 & echo $! > " + pid_file.string()).c_str()), 0);
+  // Kill it (SIGKILL, no clean-up) as soon as stage 1 has written its first checkpoint.
+  const fs::path checkpoint = out / "checkpoints" / "stage1.pt";
+  const auto deadline = std::chrono::steady_clock::now() + std::chrono::minutes(5);
+  while (!fs::exists(checkpoint) && std::chrono::steady_clock::now() < deadline) {
+    std::this_thread::sleep_for(std::chrono::milliseconds(20));
+  }
+  const int pid = std::stoi(bytes_of(pid_file));
+  kill(pid, SIGKILL);
+  std::this_thread::sleep_for(std::chrono::milliseconds(200));
+  ASSERT_TRUE(fs::exists(checkpoint));
+  ASSERT_FALSE(fs::exists(out / "checkpoints" / "stage1.done.pt")) << "killed too late";
+  ASSERT_FALSE(fs::exists(out / "avatar.json"));
+
+  EXPECT_NE(run("reconstruct --preset test --data " + p.data.string() + " --out " + out.string()),
+            0)
+      << "a second run without --resume must refuse to mix with the first";
+  ASSERT_EQ(run("reconstruct --resume --preset test --config " + p.config.string() + " --data " +
+                p.data.string() + " --out " + out.string()),
+            0);
+  int compared = 0;
+  for (const auto& e : fs::directory_iterator(p.avatar / "layers")) {
+    EXPECT_EQ(bytes_of(e.path()), bytes_of(out / "layers" / e.path().filename()))
+        << e.path().filename();
+    ++compared;
+  }
+  EXPECT_GE(compared, 3);
+}
+
+}  // namespace
+
+// One test (CTest runs each test in its own process): the scene and the reference run are
+// shared by the three checks.
+TEST(EndToEnd, SynthReconstructEvaluateAndResume) {
+  const Pipeline p;
+  ASSERT_FALSE(HasFailure());
+  {
+    SCOPED_TRACE("avatar and label lifting");
+    expect_complete_avatar_with_lifted_labels(p);
+  }
+  {
+    SCOPED_TRACE("evaluation");
+    expect_no_penetration(p);
+  }
+  {
+    SCOPED_TRACE("kill and resume");
+    expect_killed_run_resumes_to_the_same_avatar(p);
+  }
+}
