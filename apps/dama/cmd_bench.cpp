@@ -28,7 +28,7 @@ struct Args {
   std::string preset = "fast";
   int res = 256;
   std::string out = "results";
-  std::string variants = "dama,signed,free,no_label_smoothness,no_stage2";
+  std::string variants = "dama,signed,free,no_label_smoothness,no_stage2,2dgs";
 };
 
 struct Variant {
@@ -158,14 +158,20 @@ std::string tables(const Args& a, const std::vector<int>& subjects, const Runs& 
   if (const auto* r = runs_of("dama")) {
     md << "## Table 1: full avatar\n\n| method | PSNR ↑ | SSIM ↑ | LPIPS ↓ | CD (mm) ↓ | PR (%) ↓ "
           "| PD (mm) ↓ | "
-          "reconstruct (s) |\n| --- | ---: | ---: | ---: | ---: | ---: | ---: | ---: |\n"
-       << "| DAMA | " << cell(mean_of(*r, "/metrics/psnr"), 2) << " | "
-       << cell(mean_of(*r, "/metrics/ssim"), 4) << " | n/a | "
-       << cell(mean_of(*r, "/metrics/chamfer/mean_mm"), 2) << " | "
-       << cell(mean_of(*r, "/metrics/penetration_paper/rate_percent"), 2) << " | "
-       << cell(mean_of(*r, "/metrics/penetration_paper/depth_mm"), 2) << " | "
-       << cell(mean_of(*r, "/reconstruct_seconds"), 0) << " |\n\n"
-       << "The plain 2DGS baseline row is missing: that baseline is not implemented yet.\n\n";
+          "PR exact (%) ↓ | reconstruct (s) |\n| --- | ---: | ---: | ---: | ---: | ---: | ---: | "
+          "---: | ---: |\n";
+    for (const std::string v : {"dama", "2dgs"}) {
+      const auto* rv = runs_of(v);
+      if (!rv) continue;
+      md << "| " << find_variant(v).description << " | " << cell(mean_of(*rv, "/metrics/psnr"), 2)
+         << " | " << cell(mean_of(*rv, "/metrics/ssim"), 4) << " | n/a | "
+         << cell(mean_of(*rv, "/metrics/chamfer/mean_mm"), 2) << " | "
+         << cell(mean_of(*rv, "/metrics/penetration_paper/rate_percent"), 2) << " | "
+         << cell(mean_of(*rv, "/metrics/penetration_paper/depth_mm"), 2) << " | "
+         << cell(mean_of(*rv, "/metrics/penetration_exact/rate_percent"), 2) << " | "
+         << cell(mean_of(*rv, "/reconstruct_seconds"), 0) << " |\n";
+    }
+    md << "\n";
     md << "## Table 2: per garment (DAMA)\n\n| layer | CD (mm) ↓ | subjects with it |\n| --- | "
           "---: | ---: |\n";
     for (int label : dama::default_layer_order()) {
@@ -230,7 +236,7 @@ void setup(CLI::App& cmd) {
   cmd.add_option("--out", a->out, "results directory (default results)");
   cmd.add_option(
       "--variants", a->variants,
-      "comma-separated: dama, signed, free, no_label_smoothness, no_stage2 (default all)");
+      "comma-separated: dama, signed, free, no_label_smoothness, no_stage2, 2dgs (default all)");
   cmd.callback([a] { run(*a); });
 }
 

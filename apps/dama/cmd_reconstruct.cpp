@@ -7,7 +7,7 @@
 namespace {
 
 struct Args {
-  std::string data, out, preset = "fast", config, body_model, mean_param;
+  std::string data, out, preset = "fast", config, body_model, mean_param, method;
   bool resume = false;
   int seed = -1;
 };
@@ -24,6 +24,7 @@ void setup(CLI::App& cmd) {
                  "SMPL-X model file or folder (for body.model = smplx)");
   cmd.add_option("--mean-param", args->mean_param,
                  "positive (default) | signed | free (Table 3 ablation)");
+  cmd.add_option("--method", args->method, "dama (default) | 2dgs (the plain 2DGS baseline)");
   cmd.add_option("--seed", args->seed, "random seed (default: the config's, 0)");
   cmd.add_flag("--resume", args->resume,
                "continue an interrupted run in --out from its checkpoints");
@@ -37,14 +38,18 @@ void setup(CLI::App& cmd) {
           dama::recon::config_from_json(dama::read_json(args->config), o.config, args->config);
     }
     if (!args->mean_param.empty()) o.config.mean_param = args->mean_param;
+    if (!args->method.empty()) o.config.method = args->method;
     if (args->seed >= 0) o.config.seed = static_cast<std::uint64_t>(args->seed);
     o.body_model_path = args->body_model;
     o.resume = args->resume;
     const auto summary = dama::recon::reconstruct(o);
-    dama::log_info("avatar written to ", o.out, " (", summary.gaussians,
-                   " Gaussians; stage times s: 1 = ", summary.stage_seconds.at("stage1"),
-                   ", 2 = ", summary.stage_seconds.at("stage2"),
-                   ", 3 = ", summary.stage_seconds.at("stage3"), ")");
+    std::string times;
+    for (const auto& [stage, seconds] : summary.stage_seconds) {
+      times += (times.empty() ? "" : ", ") + stage + " " +
+               std::to_string(static_cast<int>(seconds + 0.5)) + " s";
+    }
+    dama::log_info("avatar written to ", o.out, " (", summary.gaussians, " Gaussians; ", times,
+                   ")");
   });
 }
 

@@ -20,10 +20,11 @@ AvatarRender render_avatar(const LayeredAvatar& avatar, const model::AnchorSurfa
     out.labels = at::zeros({camera.height, camera.width}, at::kByte);
     return out;
   }
-  // Channels: RGB, then one indicator per label 1..6.
-  constexpr int kClasses = kNumLabels - 1;
+  // Channels: RGB, then one indicator per label 0..6 (a layer without a label, like the 2DGS
+  // baseline's, has label 0 and draws background labels).
+  constexpr int kClasses = kNumLabels;
   std::vector<std::int64_t> label_of_layer;
-  for (const auto& l : avatar.layers) label_of_layer.push_back(l.label - 1);
+  for (const auto& l : avatar.layers) label_of_layer.push_back(l.label);
   const auto labels = at::tensor(label_of_layer, at::kLong).index_select(0, s.layer_of);
   const auto features = at::cat({s.colors, at::one_hot(labels, kClasses).to(at::kFloat)}, 1);
   render::RasterSettings rs;
@@ -34,7 +35,7 @@ AvatarRender render_avatar(const LayeredAvatar& avatar, const model::AnchorSurfa
   out.rgb = r.features.slice(2, 0, 3).clamp(0, 1).contiguous();
   out.alpha = r.alpha;
   const auto weights = r.features.slice(2, 3);
-  out.labels = at::where(r.alpha.squeeze(2) > 0.5, weights.argmax(2) + 1, at::zeros({}, at::kLong))
+  out.labels = at::where(r.alpha.squeeze(2) > 0.5, weights.argmax(2), at::zeros({}, at::kLong))
                    .to(at::kByte);
   return out;
 }

@@ -16,8 +16,8 @@ NLOHMANN_DEFINE_TYPE_NON_INTRUSIVE_WITH_DEFAULT(Stage3Config, iterations_per_lay
                                                 lambda_distance, lambda_rotation, lr_position,
                                                 lr_color, lr_scale, lr_rotation, lr_opacity)
 NLOHMANN_DEFINE_TYPE_NON_INTRUSIVE_WITH_DEFAULT(ReconConfig, preset, seed, resolution, subdivide,
-                                                mean_param, checkpoint_every, stage1, stage2,
-                                                stage3)
+                                                mean_param, method, checkpoint_every, stage1,
+                                                stage2, stage3)
 
 namespace {
 

@@ -55,7 +55,10 @@ struct ReconConfig {
   int resolution = 0;                   // longest image side used for training; 0 = the data's own
   int subdivide = 1;                    // midpoint subdivisions of the body before anchoring
   std::string mean_param = "positive";  // positive | signed | free (Table 3 ablation)
-  int checkpoint_every = 500;           // iterations between checkpoints
+  // "dama", or "2dgs": the plain 2DGS baseline instead of stages 1–3 (free surfels, no layers),
+  // trained for 4 × stage3.iterations_per_layer + stage3.joint_iterations steps.
+  std::string method = "dama";
+  int checkpoint_every = 500;  // iterations between checkpoints
   Stage1Config stage1;
   Stage2Config stage2;
   Stage3Config stage3;

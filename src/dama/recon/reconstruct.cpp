@@ -140,6 +140,31 @@ std::pair<double, double> train_view_label_miou(const StageContext& ctx,
   return {all.miou(), on_body.miou()};
 }
 
+// Stages 1–3 of DAMA, with the label-lifting diagnostics in `summary`.
+avatar::LayeredAvatar run_stages(const StageContext& ctx, const ReconstructOptions& o,
+                                 const model::BodyRig& rig, ReconstructSummary& summary) {
+  LiftedLabels lifted;
+  {
+    StageTimer t(summary.stage_seconds["stage1"]);
+    lifted = lift_labels(ctx, o.config.stage1, o.config.mean_param);
+  }
+  const FaceLabelTruth truth(o.data, rig);
+  std::tie(summary.stage1_train_view_miou, summary.stage1_train_view_miou_on_body) =
+      train_view_label_miou(ctx, lifted);
+  summary.stage1_face_miou = truth.miou(lifted.face_labels);
+  log_info("stage 1: label mIoU on the training views ", summary.stage1_train_view_miou, " (",
+           summary.stage1_train_view_miou_on_body,
+           " where both are foreground), per face vs ground truth ", summary.stage1_face_miou);
+  {
+    StageTimer t(summary.stage_seconds["stage2"]);
+    summary.stage2_relabelled_faces = refine_face_labels(ctx, o.config.stage2, lifted);
+  }
+  summary.stage2_face_miou = truth.miou(lifted.face_labels);
+  log_info("stage 2: face-label mIoU vs ground truth ", summary.stage2_face_miou);
+  StageTimer t(summary.stage_seconds["stage3"]);
+  return fit_layers(ctx, o.config.stage3, lifted);
+}
+
 ReconstructSummary reconstruct(const ReconstructOptions& o) {
   ReconstructSummary summary;
   const io::Dataset dataset = io::read_dataset(o.data);
@@ -161,28 +186,15 @@ ReconstructSummary reconstruct(const ReconstructOptions& o) {
            rig.fine.num_faces(), " anchor faces, preset ", o.config.preset,
            ", mean parameterisation ", o.config.mean_param);
 
-  LiftedLabels lifted;
-  {
-    StageTimer t(summary.stage_seconds["stage1"]);
-    lifted = lift_labels(ctx, o.config.stage1, o.config.mean_param);
-  }
-  const FaceLabelTruth truth(o.data, rig);
-  std::tie(summary.stage1_train_view_miou, summary.stage1_train_view_miou_on_body) =
-      train_view_label_miou(ctx, lifted);
-  summary.stage1_face_miou = truth.miou(lifted.face_labels);
-  log_info("stage 1: label mIoU on the training views ", summary.stage1_train_view_miou, " (",
-           summary.stage1_train_view_miou_on_body,
-           " where both are foreground), per face vs ground truth ", summary.stage1_face_miou);
-  {
-    StageTimer t(summary.stage_seconds["stage2"]);
-    summary.stage2_relabelled_faces = refine_face_labels(ctx, o.config.stage2, lifted);
-  }
-  summary.stage2_face_miou = truth.miou(lifted.face_labels);
-  log_info("stage 2: face-label mIoU vs ground truth ", summary.stage2_face_miou);
   avatar::LayeredAvatar avatar;
-  {
-    StageTimer t(summary.stage_seconds["stage3"]);
-    avatar = fit_layers(ctx, o.config.stage3, lifted);
+  if (o.config.method == "2dgs") {
+    StageTimer t(summary.stage_seconds["baseline_2dgs"]);
+    const auto& s3 = o.config.stage3;
+    avatar = fit_plain_2dgs(ctx, s3, 4 * s3.iterations_per_layer + s3.joint_iterations);
+  } else {
+    require(o.config.method == "dama", "method",
+            "unknown method '" + o.config.method + "' (dama, 2dgs)");
+    avatar = run_stages(ctx, o, rig, summary);
   }
   avatar.body = ref;
   avatar.config = config_to_json(o.config);
@@ -192,8 +204,10 @@ ReconstructSummary reconstruct(const ReconstructOptions& o) {
     write_outputs(avatar, ctx, o.out);
   }
   Json j = {{"stage_seconds", summary.stage_seconds},
-            {"stage1_train_view_miou", summary.stage1_train_view_miou},
-            {"stage1_train_view_miou_on_body", summary.stage1_train_view_miou_on_body},
+            {"method", o.config.method},
+            {"stage1_train_view_miou", json_number_or_null(summary.stage1_train_view_miou)},
+            {"stage1_train_view_miou_on_body",
+             json_number_or_null(summary.stage1_train_view_miou_on_body)},
             {"stage1_face_miou", json_number_or_null(summary.stage1_face_miou)},
             {"stage2_face_miou", json_number_or_null(summary.stage2_face_miou)},
             {"stage2_relabelled_faces", summary.stage2_relabelled_faces},

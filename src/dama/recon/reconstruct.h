@@ -18,9 +18,10 @@ struct ReconstructOptions {
 };
 
 struct ReconstructSummary {
-  std::map<std::string, double> stage_seconds;  // stage1, stage2, stage3, outputs
-  double stage1_train_view_miou = 0;            // lifted labels rendered vs the training masks
-  double stage1_train_view_miou_on_body = 0;    // the same where both are foreground
+  std::map<std::string, double>
+      stage_seconds;                          // stage1, stage2, stage3 (or baseline_2dgs), outputs
+  double stage1_train_view_miou = 0;          // lifted labels rendered vs the training masks
+  double stage1_train_view_miou_on_body = 0;  // the same where both are foreground
   // Per-face labels vs the data's gt/face_labels.npy (when present; NaN otherwise): mIoU over
   // labels 1..6 after stage 1 and after stage 2.
   double stage1_face_miou = std::numeric_limits<double>::quiet_NaN();

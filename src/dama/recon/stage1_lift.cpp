@@ -44,13 +44,7 @@ LiftedLabels lift_labels(const StageContext& ctx, const Stage1Config& cfg,
   const auto neighbours = face_neighbours(surface.face_centres, cfg.neighbours);
 
   const double pos_lr = cfg.lr_position * ctx.data->rig_radius;
-  std::vector<ParamGroup> groups;
-  if (seg.mean_param == model::MeanParam::kFree) {
-    groups.push_back({"local_xyz", &seg.local_xyz, pos_lr, true});
-  } else {
-    groups.push_back({"bary_logits", &seg.bary_logits, pos_lr, true});
-    groups.push_back({"offset_raw", &seg.offset_raw, pos_lr, true});
-  }
+  std::vector<ParamGroup> groups = position_groups(seg, pos_lr);
   groups.push_back({"rot_rel", &seg.rot_rel, cfg.lr_rotation});
   groups.push_back({"log_scale", &seg.log_scale, cfg.lr_scale});
   groups.push_back({"logits", &seg.features, cfg.lr_logits});

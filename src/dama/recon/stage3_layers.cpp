@@ -69,14 +69,6 @@ struct LayerState {
   model::AnchoredGaussians g;
 };
 
-std::vector<ParamGroup> position_groups(model::AnchoredGaussians& g, double lr,
-                                        const std::string& prefix) {
-  if (g.mean_param == model::MeanParam::kFree)
-    return {{prefix + "local_xyz", &g.local_xyz, lr, true}};
-  return {{prefix + "bary_logits", &g.bary_logits, lr, true},
-          {prefix + "offset_raw", &g.offset_raw, lr, true}};
-}
-
 std::vector<std::pair<std::string, at::Tensor*>> named(const std::vector<ParamGroup>& groups) {
   std::vector<std::pair<std::string, at::Tensor*>> out;
   for (const auto& g : groups) out.emplace_back(g.name, g.tensor);

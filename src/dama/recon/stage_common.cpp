@@ -28,6 +28,14 @@ at::Tensor depth_normal_loss(const render::RenderResult& render, const geometry:
   return losses::depth_normal_loss(render.normals, render.depth, camera, render.alpha.detach());
 }
 
+std::vector<ParamGroup> position_groups(model::AnchoredGaussians& g, double lr,
+                                        const std::string& prefix) {
+  if (g.mean_param == model::MeanParam::kFree)
+    return {{prefix + "local_xyz", &g.local_xyz, 0.1 * lr, true}};
+  return {{prefix + "bary_logits", &g.bary_logits, lr, true},
+          {prefix + "offset_raw", &g.offset_raw, lr, true}};
+}
+
 at::Tensor random_vector(Rng& rng, int n) {
   std::vector<float> v(n);
   for (auto& x : v) x = static_cast<float>(rng.uniform());

@@ -3,9 +3,12 @@
 #include <ATen/core/Tensor.h>
 
 #include <cstdint>
+#include <string>
+#include <vector>
 
 #include "dama/core/rng.h"
 #include "dama/model/anchored.h"
+#include "dama/recon/optimisation.h"
 #include "dama/render/rasterize.h"
 
 namespace dama::recon {
@@ -20,6 +23,12 @@ render::Splats make_splats(const std::vector<model::GaussianGeometry>& parts,
 
 // The 2DGS depth–normal consistency loss of one render (L_n), weighted by its coverage.
 at::Tensor depth_normal_loss(const render::RenderResult& render, const geometry::Camera& camera);
+
+// The position parameter groups of `g` at the anchored rate `lr` (barycentric logits and
+// offsets); free positions are metres, so they take a tenth of it — 3DGS's 1.6e-4 × the rig
+// radius, since Adam moves every coordinate by about its rate on its first steps.
+std::vector<ParamGroup> position_groups(model::AnchoredGaussians& g, double lr,
+                                        const std::string& prefix = "");
 
 // n uniform values in [0,1): (n) float32 (random colours, random label vectors).
 at::Tensor random_vector(Rng& rng, int n);

@@ -45,4 +45,10 @@ std::int64_t refine_face_labels(const StageContext& ctx, const Stage2Config& con
 avatar::LayeredAvatar fit_layers(const StageContext& ctx, const Stage3Config& config,
                                  const LiftedLabels& lifted);
 
+// The plain 2DGS baseline (dama bench): one free surfel per anchor face × copies_garment, all in
+// one layer labelled background (it has no labels), `iterations` steps of L_c (random
+// background), an alpha loss against the foreground mask and L_n.
+avatar::LayeredAvatar fit_plain_2dgs(const StageContext& ctx, const Stage3Config& config,
+                                     int iterations);
+
 }  // namespace dama::recon
