@@ -46,6 +46,7 @@ const std::vector<Variant>& all_variants() {
        [](dama::recon::ReconConfig& c) { c.stage1.lambda_label = 0; }},
       {"no_stage2", "without stage 2",
        [](dama::recon::ReconConfig& c) { c.stage2.enabled = false; }},
+      {"2dgs", "plain 2DGS", [](dama::recon::ReconConfig& c) { c.method = "2dgs"; }},
   };
   return v;
 }

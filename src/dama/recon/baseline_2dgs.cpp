@@ -26,8 +26,7 @@ avatar::LayeredAvatar fit_plain_2dgs(const StageContext& ctx, const Stage3Config
                                {"log_scale", &g.log_scale, cfg.lr_scale},
                                {"opacity", &g.opacity_logit, cfg.lr_opacity},
                                {"color", &g.features, cfg.lr_color}});
-  std::vector<std::pair<std::string, at::Tensor*>> named;
-  for (const auto& p : groups) named.emplace_back(p.name, p.tensor);
+  const auto named = named_tensors(groups);
   if (!ctx.checkpoints->restore_finished("baseline_2dgs", named)) {
     StageOptimizer opt(groups, iterations);
     const int start = ctx.checkpoints->restore("baseline_2dgs", opt);
@@ -54,7 +53,7 @@ avatar::LayeredAvatar fit_plain_2dgs(const StageContext& ctx, const Stage3Config
         ctx.checkpoints->save("baseline_2dgs", it + 1, opt);
     }
     bar.finish();
-    for (const auto& p : groups) *p.tensor = p.tensor->detach();
+    detach_all(groups);
     ctx.checkpoints->save_finished("baseline_2dgs", named);
   }
   avatar::LayeredAvatar out;

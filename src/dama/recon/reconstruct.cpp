@@ -111,8 +111,6 @@ class FaceLabelTruth {
   at::Tensor truth_;  // (F) int64 per anchor face
 };
 
-}  // namespace
-
 // Training-view mIoU of the lifted face labels: each face's label drawn by its stage-1 Gaussian,
 // argmax where the coverage exceeds 0.5, against the training masks; over every pixel, and over
 // the pixels that are foreground in both (label agreement where the body is seen, free of the
@@ -164,6 +162,8 @@ avatar::LayeredAvatar run_stages(const StageContext& ctx, const ReconstructOptio
   StageTimer t(summary.stage_seconds["stage3"]);
   return fit_layers(ctx, o.config.stage3, lifted);
 }
+
+}  // namespace
 
 ReconstructSummary reconstruct(const ReconstructOptions& o) {
   ReconstructSummary summary;

@@ -48,8 +48,7 @@ LiftedLabels lift_labels(const StageContext& ctx, const Stage1Config& cfg,
   groups.push_back({"rot_rel", &seg.rot_rel, cfg.lr_rotation});
   groups.push_back({"log_scale", &seg.log_scale, cfg.lr_scale});
   groups.push_back({"logits", &seg.features, cfg.lr_logits});
-  std::vector<std::pair<std::string, at::Tensor*>> finished;
-  for (const auto& g : groups) finished.emplace_back(g.name, g.tensor);
+  const auto finished = named_tensors(groups);
 
   if (!ctx.checkpoints->restore_finished("stage1", finished)) {
     StageOptimizer opt(groups, cfg.iterations);

@@ -69,16 +69,6 @@ struct LayerState {
   model::AnchoredGaussians g;
 };
 
-std::vector<std::pair<std::string, at::Tensor*>> named(const std::vector<ParamGroup>& groups) {
-  std::vector<std::pair<std::string, at::Tensor*>> out;
-  for (const auto& g : groups) out.emplace_back(g.name, g.tensor);
-  return out;
-}
-
-void freeze(const std::vector<ParamGroup>& groups) {
-  for (const auto& g : groups) *g.tensor = g.tensor->detach();
-}
-
 void fit_one_layer(const StageContext& ctx, const Stage3Config& cfg, LayerState& layer,
                    const std::vector<const model::AnchoredGaussians*>& others) {
   auto& g = layer.g;
@@ -89,7 +79,7 @@ void fit_one_layer(const StageContext& ctx, const Stage3Config& cfg, LayerState&
   groups.push_back({"rot_rel", &g.rot_rel, cfg.lr_rotation});
   groups.push_back({"log_scale", &g.log_scale, cfg.lr_scale});
   groups.push_back({"color", &g.features, cfg.lr_color});
-  if (ctx.checkpoints->restore_finished(stage, named(groups))) return;
+  if (ctx.checkpoints->restore_finished(stage, named_tensors(groups))) return;
 
   std::vector<model::GaussianGeometry> other_geometry;
   std::int64_t other_count = 0;
@@ -136,8 +126,8 @@ void fit_one_layer(const StageContext& ctx, const Stage3Config& cfg, LayerState&
       ctx.checkpoints->save(stage, it + 1, opt);
   }
   bar.finish();
-  freeze(groups);
-  ctx.checkpoints->save_finished(stage, named(groups));
+  detach_all(groups);
+  ctx.checkpoints->save_finished(stage, named_tensors(groups));
 }
 
 void refine_jointly(const StageContext& ctx, const Stage3Config& cfg,
@@ -152,7 +142,7 @@ void refine_jointly(const StageContext& ctx, const Stage3Config& cfg,
     groups.insert(groups.end(), p.begin(), p.end());
   }
   if (groups.empty()) return;
-  if (ctx.checkpoints->restore_finished("stage3_joint", named(groups))) return;
+  if (ctx.checkpoints->restore_finished("stage3_joint", named_tensors(groups))) return;
   StageOptimizer opt(groups, cfg.joint_iterations);
   const int start = ctx.checkpoints->restore("stage3_joint", opt);
   constexpr int kClasses = kNumLabels - 1;
@@ -185,8 +175,8 @@ void refine_jointly(const StageContext& ctx, const Stage3Config& cfg,
       ctx.checkpoints->save("stage3_joint", it + 1, opt);
   }
   bar.finish();
-  freeze(groups);
-  ctx.checkpoints->save_finished("stage3_joint", named(groups));
+  detach_all(groups);
+  ctx.checkpoints->save_finished("stage3_joint", named_tensors(groups));
 }
 
 }  // namespace

@@ -36,6 +36,17 @@ std::vector<ParamGroup> position_groups(model::AnchoredGaussians& g, double lr,
           {prefix + "offset_raw", &g.offset_raw, lr, true}};
 }
 
+std::vector<std::pair<std::string, at::Tensor*>> named_tensors(
+    const std::vector<ParamGroup>& groups) {
+  std::vector<std::pair<std::string, at::Tensor*>> out;
+  for (const auto& g : groups) out.emplace_back(g.name, g.tensor);
+  return out;
+}
+
+void detach_all(const std::vector<ParamGroup>& groups) {
+  for (const auto& g : groups) *g.tensor = g.tensor->detach();
+}
+
 at::Tensor random_vector(Rng& rng, int n) {
   std::vector<float> v(n);
   for (auto& x : v) x = static_cast<float>(rng.uniform());

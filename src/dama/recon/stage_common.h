@@ -4,6 +4,7 @@
 
 #include <cstdint>
 #include <string>
+#include <utility>
 #include <vector>
 
 #include "dama/core/rng.h"
@@ -29,6 +30,12 @@ at::Tensor depth_normal_loss(const render::RenderResult& render, const geometry:
 // radius, since Adam moves every coordinate by about its rate on its first steps.
 std::vector<ParamGroup> position_groups(model::AnchoredGaussians& g, double lr,
                                         const std::string& prefix = "");
+
+// (name, tensor) of each group, for the finished-stage checkpoints.
+std::vector<std::pair<std::string, at::Tensor*>> named_tensors(
+    const std::vector<ParamGroup>& groups);
+// Replaces every group's tensor by its detached value (a stage is over).
+void detach_all(const std::vector<ParamGroup>& groups);
 
 // n uniform values in [0,1): (n) float32 (random colours, random label vectors).
 at::Tensor random_vector(Rng& rng, int n);
