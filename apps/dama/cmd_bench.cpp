@@ -145,6 +145,27 @@ std::string cell(double x, int digits) {
 
 using Runs = std::map<std::string, std::vector<dama::Json>>;  // variant → one record per subject
 
+// One table row per listed variant that ran: its description, then the mean of each column's
+// JSON pointer over the subjects (an empty pointer: "n/a").
+struct Column {
+  std::string pointer;
+  int digits;
+};
+void variant_rows(std::ostringstream& md, const Runs& runs,
+                  const std::vector<std::string>& variants, const std::vector<Column>& columns) {
+  for (const auto& v : variants) {
+    const auto it = runs.find(v);
+    if (it == runs.end()) continue;
+    md << "| " << find_variant(v).description;
+    for (const auto& c : columns) {
+      md << " | "
+         << (c.pointer.empty() ? std::string("n/a")
+                               : cell(mean_of(it->second, c.pointer), c.digits));
+    }
+    md << " |\n";
+  }
+}
+
 std::string tables(const Args& a, const std::vector<int>& subjects, const Runs& runs) {
   std::ostringstream md;
   md << "# dama bench\n\nCommand: `dama bench --subjects " << a.subjects << " --preset " << a.preset
@@ -158,20 +179,18 @@ std::string tables(const Args& a, const std::vector<int>& subjects, const Runs& 
   };
   if (const auto* r = runs_of("dama")) {
     md << "## Table 1: full avatar\n\n| method | PSNR ↑ | SSIM ↑ | LPIPS ↓ | CD (mm) ↓ | PR (%) ↓ "
-          "| PD (mm) ↓ | "
-          "PR exact (%) ↓ | reconstruct (s) |\n| --- | ---: | ---: | ---: | ---: | ---: | ---: | "
-          "---: | ---: |\n";
-    for (const std::string v : {"dama", "2dgs"}) {
-      const auto* rv = runs_of(v);
-      if (!rv) continue;
-      md << "| " << find_variant(v).description << " | " << cell(mean_of(*rv, "/metrics/psnr"), 2)
-         << " | " << cell(mean_of(*rv, "/metrics/ssim"), 4) << " | n/a | "
-         << cell(mean_of(*rv, "/metrics/chamfer/mean_mm"), 2) << " | "
-         << cell(mean_of(*rv, "/metrics/penetration_paper/rate_percent"), 2) << " | "
-         << cell(mean_of(*rv, "/metrics/penetration_paper/depth_mm"), 2) << " | "
-         << cell(mean_of(*rv, "/metrics/penetration_exact/rate_percent"), 2) << " | "
-         << cell(mean_of(*rv, "/reconstruct_seconds"), 0) << " |\n";
-    }
+          "| PD (mm) ↓ | PR exact (%) ↓ | reconstruct (s) |\n| --- | ---: | ---: | ---: | ---: | "
+          "---: "
+          "| ---: | ---: | ---: |\n";
+    variant_rows(md, runs, {"dama", "2dgs"},
+                 {{"/metrics/psnr", 2},
+                  {"/metrics/ssim", 4},
+                  {"", 0},
+                  {"/metrics/chamfer/mean_mm", 2},
+                  {"/metrics/penetration_paper/rate_percent", 2},
+                  {"/metrics/penetration_paper/depth_mm", 2},
+                  {"/metrics/penetration_exact/rate_percent", 2},
+                  {"/reconstruct_seconds", 0}});
     md << "\n";
     md << "## Table 2: per garment (DAMA)\n\n| layer | CD (mm) ↓ | subjects with it |\n| --- | "
           "---: | ---: |\n";
@@ -190,28 +209,22 @@ std::string tables(const Args& a, const std::vector<int>& subjects, const Runs& 
   md << "## Table 3: representation ablation\n\n| mean parameterisation | PSNR ↑ | CD (mm) ↓ | PR "
         "(%) ↓ | PD (mm) ↓ | "
         "PR exact (%) ↓ | reconstruct (s) |\n| --- | ---: | ---: | ---: | ---: | ---: | ---: |\n";
-  for (const std::string v : {"dama", "signed", "free"}) {
-    const auto* r = runs_of(v);
-    if (!r) continue;
-    md << "| " << find_variant(v).description << " | " << cell(mean_of(*r, "/metrics/psnr"), 2)
-       << " | " << cell(mean_of(*r, "/metrics/chamfer/mean_mm"), 2) << " | "
-       << cell(mean_of(*r, "/metrics/penetration_paper/rate_percent"), 2) << " | "
-       << cell(mean_of(*r, "/metrics/penetration_paper/depth_mm"), 2) << " | "
-       << cell(mean_of(*r, "/metrics/penetration_exact/rate_percent"), 2) << " | "
-       << cell(mean_of(*r, "/reconstruct_seconds"), 0) << " |\n";
-  }
+  variant_rows(md, runs, {"dama", "signed", "free"},
+               {{"/metrics/psnr", 2},
+                {"/metrics/chamfer/mean_mm", 2},
+                {"/metrics/penetration_paper/rate_percent", 2},
+                {"/metrics/penetration_paper/depth_mm", 2},
+                {"/metrics/penetration_exact/rate_percent", 2},
+                {"/reconstruct_seconds", 0}});
   md << "\n## Table 4: segmentation ablation\n\n| variant | mIoU ↑ | mAcc ↑ | mF1 ↑ | face mIoU "
         "after stage 1 | after "
         "stage 2 |\n| --- | ---: | ---: | ---: | ---: | ---: |\n";
-  for (const std::string v : {"dama", "no_label_smoothness", "no_stage2"}) {
-    const auto* r = runs_of(v);
-    if (!r) continue;
-    md << "| " << find_variant(v).description << " | " << cell(mean_of(*r, "/metrics/miou"), 4)
-       << " | " << cell(mean_of(*r, "/metrics/macc"), 4) << " | "
-       << cell(mean_of(*r, "/metrics/mf1"), 4) << " | "
-       << cell(mean_of(*r, "/summary/stage1_face_miou"), 4) << " | "
-       << cell(mean_of(*r, "/summary/stage2_face_miou"), 4) << " |\n";
-  }
+  variant_rows(md, runs, {"dama", "no_label_smoothness", "no_stage2"},
+               {{"/metrics/miou", 4},
+                {"/metrics/macc", 4},
+                {"/metrics/mf1", 4},
+                {"/summary/stage1_face_miou", 4},
+                {"/summary/stage2_face_miou", 4}});
   return md.str();
 }
 
