@@ -2,6 +2,10 @@
 
 #include <ATen/ATen.h>
 
+#include <algorithm>
+#include <cmath>
+
+#include "dama/core/error.h"
 #include "dama/core/labels.h"
 #include "dama/io/splat_ply.h"
 
@@ -38,6 +42,27 @@ AvatarRender render_avatar(const LayeredAvatar& avatar, const model::AnchorSurfa
   out.labels = at::where(r.alpha.squeeze(2) > 0.5, weights.argmax(2), at::zeros({}, at::kLong))
                    .to(at::kByte);
   return out;
+}
+
+geometry::Camera framing_camera(const at::Tensor& points, const ViewSpec& spec,
+                                const std::string& name) {
+  require(points.dim() == 2 && points.size(0) > 0 && points.size(1) == 3, "framing_camera",
+          "needs a non-empty (N,3) point set");
+  const auto p = points.detach().to(at::kDouble);
+  const auto lo = std::get<0>(p.min(0)), hi = std::get<0>(p.max(0));
+  const auto centre = (lo + hi) / 2;
+  const double radius = ((hi - lo) / 2).norm().item<double>();
+  const double pi = 3.14159265358979323846;
+  const double half_x = spec.fov_x_deg * pi / 360;
+  const double half_y = std::atan(std::tan(half_x) * spec.height / spec.width);
+  const double distance = radius * spec.margin / std::sin(std::min(half_x, half_y));
+  const double az = spec.azimuth_deg * pi / 180, el = spec.elevation_deg * pi / 180;
+  const geometry::Vec3 target{centre[0].item<double>(), centre[1].item<double>(),
+                              centre[2].item<double>()};
+  const geometry::Vec3 eye{target.x + distance * std::cos(el) * std::sin(az),
+                           target.y + distance * std::sin(el),
+                           target.z + distance * std::cos(el) * std::cos(az)};
+  return geometry::look_at(eye, target, {0, 1, 0}, spec.fov_x_deg, spec.width, spec.height, name);
 }
 
 void export_splats(const LayeredAvatar& avatar, const model::AnchorSurface& surface,

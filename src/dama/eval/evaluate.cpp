@@ -11,6 +11,7 @@
 #include "dama/core/error.h"
 #include "dama/core/labels.h"
 #include "dama/core/progress.h"
+#include "dama/eval/layer_checks.h"
 #include "dama/io/dataset.h"
 #include "dama/io/image.h"
 #include "dama/io/mesh_io.h"
@@ -50,34 +51,6 @@ std::optional<at::Tensor> gt_points(const fs::path& data, const std::string& nam
   const fs::path path = data / "gt" / ("samples_" + name + ".ply");
   if (!fs::exists(path)) return std::nullopt;
   return io::read_ply_mesh(path).vertices;
-}
-
-// Height of each Gaussian above its face's plane: (N).
-at::Tensor face_heights(const model::AnchoredGaussians& g, const model::AnchorSurface& s) {
-  const at::Tensor mu = model::means(g, s);
-  const at::Tensor q = s.face_quats.index_select(0, g.face_id);
-  // Face normal = third axis of the face frame: R(q)·e_z.
-  const at::Tensor w = q.select(1, 0), x = q.select(1, 1), y = q.select(1, 2), z = q.select(1, 3);
-  const at::Tensor n =
-      at::stack({2 * (x * z + w * y), 2 * (y * z - w * x), 1 - 2 * (x * x + y * y)}, 1);
-  return ((mu - s.face_centres.index_select(0, g.face_id)) * n).sum(1);
-}
-
-// Share (%) of each layer's Gaussians whose height above their face is below the highest
-// Gaussian of the layers under it on the same face.
-std::vector<double> order_violations(const avatar::LayeredAvatar& a,
-                                     const model::AnchorSurface& s) {
-  const std::int64_t faces = s.faces.size(0);
-  at::Tensor top = at::full({faces}, -std::numeric_limits<float>::infinity());
-  std::vector<double> out;
-  for (const auto& layer : a.layers) {
-    const auto& g = layer.gaussians;
-    const at::Tensor h = face_heights(g, s);
-    const at::Tensor below = top.index_select(0, g.face_id);
-    out.push_back(g.size() ? 100.0 * (h < below).sum().item<double>() / g.size() : 0.0);
-    model::raise_face_maximum(top, g.face_id, h);
-  }
-  return out;
 }
 
 at::Tensor all_means(const avatar::LayeredAvatar& a, const model::AnchorSurface& s) {
@@ -134,12 +107,12 @@ EvalResult evaluate(const avatar::LayeredAvatar& avatar, const fs::path& data,
   r.penetration_paper = penetration_paper(means, posed.coarse_vertices, coarse_faces);
   r.penetration_exact = penetration_exact(means, posed.coarse_vertices, coarse_faces);
 
-  const std::vector<double> violations = order_violations(avatar, posed.surface);
+  const std::vector<LayerOrderCheck> order = check_layer_order(avatar, posed.surface);
   for (std::size_t i = 0; i < avatar.layers.size(); ++i) {
     const auto& layer = avatar.layers[i];
     LayerMetrics& m = r.layers[layer.name];
     m.gaussians = layer.gaussians.size();
-    m.order_violation_percent = violations[i];
+    m.order_violation_percent = order[i].height_violation_percent;
     if (const auto gt = gt_points(data, label_name(layer.label))) {
       m.chamfer = chamfer(*gt, model::means(layer.gaussians, posed.surface));
     }
@@ -153,13 +126,6 @@ Json chamfer_json(const std::optional<ChamferResult>& c) {
   if (!c) return Json();
   return {
       {"mean_mm", c->mean_mm}, {"gt_to_pred_mm", c->a_to_b_mm}, {"pred_to_gt_mm", c->b_to_a_mm}};
-}
-
-Json penetration_json(const PenetrationResult& p) {
-  return {{"rate_percent", p.rate_percent},
-          {"depth_mm", p.depth_mm},
-          {"points", p.points},
-          {"penetrating", p.penetrating}};
 }
 
 std::string fmt(double x, int digits) {
@@ -182,8 +148,8 @@ Json to_json(const EvalResult& r) {
           {"ssim", r.ssim},
           {"lpips", r.lpips ? Json(*r.lpips) : Json("n/a (no LPIPS weights)")},
           {"chamfer", chamfer_json(r.chamfer)},
-          {"penetration_paper", penetration_json(r.penetration_paper)},
-          {"penetration_exact", penetration_json(r.penetration_exact)},
+          {"penetration_paper", to_json(r.penetration_paper)},
+          {"penetration_exact", to_json(r.penetration_exact)},
           {"miou", r.miou},
           {"macc", r.macc},
           {"mf1", r.mf1},

@@ -1,0 +1,194 @@
+#include <gtest/gtest.h>
+#include <torch/torch.h>
+
+#include <cmath>
+#include <filesystem>
+
+#include "dama/animate/animate.h"
+#include "dama/body/builtin.h"
+#include "dama/core/error.h"
+#include "dama/core/labels.h"
+#include "dama/geometry/rotation.h"
+#include "dama/io/npz.h"
+#include "support/test_support.h"
+
+using namespace dama;
+namespace fs = std::filesystem;
+
+namespace {
+
+const model::BodyRig& small_rig() {
+  static const model::BodyRig rig =
+      model::make_body_rig(body::make_builtin_body({.target_faces = 5000}), 0);
+  return rig;
+}
+
+// Faces whose rest centre satisfies `keep` (on the canonical built-in body).
+at::Tensor faces_where(const model::PosedRig& rest, const std::function<bool(float, float)>& keep) {
+  const auto c = rest.surface.face_centres.contiguous();
+  const float* p = c.data_ptr<float>();
+  std::vector<std::int64_t> ids;
+  for (std::int64_t f = 0; f < c.size(0); ++f) {
+    if (keep(p[3 * f], p[3 * f + 1])) ids.push_back(f);
+  }
+  return torch::tensor(ids, torch::kLong);
+}
+
+avatar::Layer make_layer(const std::string& name, int label, const at::Tensor& faces,
+                         const model::PosedRig& rest, int copies, std::uint64_t seed) {
+  model::InitOptions o;
+  o.copies_per_face = copies;
+  avatar::Layer l{name, label,
+                  model::init_on_faces(faces, rest.surface, rest.face_half_extents, o)};
+  torch::manual_seed(seed);
+  l.gaussians.offset_raw = torch::rand({l.gaussians.size()}) * 3.5f - 9;  // softplus: 0.1 to 4 mm
+  l.gaussians.bary_logits = torch::randn({l.gaussians.size(), 3});
+  l.gaussians.features = torch::rand({l.gaussians.size(), 3});
+  return l;
+}
+
+// Skin everywhere, a "shirt" over the torso and upper arms, a jacket over the chest.
+avatar::LayeredAvatar dressed_avatar() {
+  avatar::LayeredAvatar a;
+  a.body.builtin_faces = 5000;
+  const model::PosedRig rest = model::pose_rig(small_rig(), a.body.params);
+  const auto all = torch::arange(small_rig().fine.num_faces(), torch::kLong);
+  a.layers.push_back(make_layer("skin", kSkin, all, rest, 1, 1));
+  a.layers.push_back(make_layer(
+      "upper", kUpper, faces_where(rest, [](float x, float y) { return y > 0.1f && y < 0.55f; }),
+      rest, 4, 2));
+  a.layers.push_back(make_layer(
+      "outer", kOuter,
+      faces_where(rest,
+                  [](float x, float y) { return y > 0.2f && y < 0.5f && std::abs(x) < 0.3f; }),
+      rest, 4, 3));
+  avatar::restack(a, rest.surface);
+  return a;
+}
+
+// T-pose (the built-in body's arms-out rest pose) → both elbows bent by up to 120°.
+std::vector<body::BodyParams> elbow_bend(int frames) {
+  std::vector<body::BodyParams> out;
+  for (int i = 0; i < frames; ++i) {
+    body::BodyParams p;
+    const float angle = 2.1f * static_cast<float>(i) / static_cast<float>(frames - 1);
+    auto pose = p.body_pose.view({21, 3});
+    pose[17][1] = angle;          // left elbow (joint 18)
+    pose[18][1] = -angle;         // right elbow (joint 19)
+    pose[15][2] = -0.3f * angle;  // shoulders come down a little too
+    pose[16][2] = 0.3f * angle;
+    out.push_back(p);
+  }
+  return out;
+}
+
+}  // namespace
+
+TEST(Animate, ElbowBendKeepsEveryLayerOutsideTheBodyAndInOrder) {
+  const auto a = dressed_avatar();
+  const auto seq = animate::make_pose_sequence(elbow_bend(6), 30, a.body.params, "elbow bend");
+  const at::Tensor rest_offsets =
+      model::offsets(a.layers[1].gaussians, model::pose_rig(small_rig(), seq.frames[0]).surface);
+  for (std::size_t i = 0; i < seq.frames.size(); ++i) {
+    const model::PosedRig posed = model::pose_rig(small_rig(), seq.frames[i]);
+    const eval::PoseCheck c = eval::check_pose(a, small_rig(), posed);
+    SCOPED_TRACE("frame " + std::to_string(i));
+    EXPECT_GT(c.body_exact.points, 8000);
+    EXPECT_EQ(c.body_exact.penetrating, 0);
+    EXPECT_EQ(c.body_paper.penetrating, 0);
+    EXPECT_DOUBLE_EQ(c.worst_layer_offset_violation(), 0.0);
+    // Offsets above δ_min are the avatar's own in every pose.
+    const auto& g = a.layers[1].gaussians;
+    const at::Tensor own =
+        model::offsets(g, posed.surface) - posed.surface.delta_min.index_select(0, g.face_id);
+    const at::Tensor own_rest =
+        rest_offsets -
+        model::pose_rig(small_rig(), seq.frames[0]).surface.delta_min.index_select(0, g.face_id);
+    EXPECT_TRUE(torch::allclose(own, own_rest, 1e-6, 1e-7));
+  }
+  // The bend really moves the forearms: the left hand's Gaussians travel > 10 cm.
+  const auto first =
+      model::means(a.layers[0].gaussians, model::pose_rig(small_rig(), seq.frames[0]).surface);
+  const auto last =
+      model::means(a.layers[0].gaussians, model::pose_rig(small_rig(), seq.frames.back()).surface);
+  EXPECT_GT((last - first).norm(2, 1).max().item<double>(), 0.1);
+}
+
+TEST(Animate, WritesFramesChecksAndResumes) {
+  test::TempDir dir;
+  const auto a = dressed_avatar();
+  const auto seq = animate::make_pose_sequence(elbow_bend(3), 10, a.body.params, "elbow bend");
+  animate::AnimateOptions o;
+  o.out = dir.path();
+  o.camera.view.width = o.camera.view.height = 48;
+  o.camera.orbit_turns = 0.5;
+  o.write_splats = true;
+  o.video = false;
+  const auto r = animate::animate(a, small_rig(), seq, o);
+  ASSERT_EQ(r.frames.size(), 3u);
+  EXPECT_EQ(r.worst_body_exact, 0.0);
+  for (const char* f :
+       {"frames/frame_00000.png", "frames/frame_00002.png", "checks/frame_00001.json",
+        "splats/frame_00002/full.ply", "splats/frame_00002/outer.ply", "animation.json"}) {
+    EXPECT_TRUE(fs::exists(dir / f)) << f;
+  }
+  const auto before = fs::last_write_time(dir / "frames/frame_00001.png");
+  o.resume = true;
+  const auto again = animate::animate(a, small_rig(), seq, o);
+  EXPECT_EQ(fs::last_write_time(dir / "frames/frame_00001.png"), before);
+  EXPECT_EQ(again.frames[1].body_exact, r.frames[1].body_exact);
+  EXPECT_EQ(again.frames[2].layer_offset, r.frames[2].layer_offset);
+}
+
+TEST(Animate, ReadsAmassMotionsWithRangesAndZUp) {
+  test::TempDir dir;
+  const int T = 20;
+  io::Npz npz;
+  auto poses = torch::zeros({T, 165});
+  poses.select(1, 0).fill_(static_cast<float>(M_PI / 2));  // standing upright in a z-up world
+  auto trans = torch::zeros({T, 3});
+  trans.select(1, 2).copy_(torch::linspace(1.0, 2.9, T));  // rising along z by 0.1 m a frame
+  trans.select(1, 0).fill_(5.0);
+  npz.arrays["poses"] = poses.to(torch::kDouble);
+  npz.arrays["trans"] = trans.to(torch::kDouble);
+  npz.arrays["betas"] = torch::zeros({16}, torch::kDouble);
+  npz.arrays["mocap_frame_rate"] = torch::tensor(60.0, torch::kDouble);
+  io::write_npz(dir / "walk_stageii.npz", npz);
+
+  body::BodyParams avatar;
+  avatar.transl = torch::tensor({0.1f, 0.2f, 0.3f});
+  avatar.betas = torch::tensor({0.5f, 0.f, 0.f, 0.f});
+  animate::SequenceOptions o;
+  o.frames = animate::parse_frame_range("2:12:5");
+  const auto seq = animate::load_pose_sequence(dir / "walk_stageii.npz", o, avatar);
+  ASSERT_EQ(seq.frames.size(), 2u);
+  EXPECT_EQ(seq.frame_ids, (std::vector<std::int64_t>{2, 7}));
+  EXPECT_DOUBLE_EQ(seq.fps, 12.0);
+  EXPECT_LT(seq.frames[1].global_orient.abs().max().item<float>(), 1e-5);  // upright in y-up
+  EXPECT_TRUE(torch::allclose(seq.frames[0].transl, avatar.transl));
+  EXPECT_TRUE(torch::allclose(seq.frames[1].transl, avatar.transl + torch::tensor({0.f, 0.5f, 0.f}),
+                              1e-5, 1e-5));
+  EXPECT_TRUE(torch::equal(seq.frames[1].betas, avatar.betas));
+
+  o.fps = 30;
+  o.frames = {};
+  EXPECT_EQ(animate::load_pose_sequence(dir / "walk_stageii.npz", o, avatar).frames.size(), 10u);
+
+  o.frames = animate::parse_frame_range("25:");
+  EXPECT_DAMA_ERROR(animate::load_pose_sequence(dir / "walk_stageii.npz", o, avatar),
+                    "walk_stageii.npz");
+  EXPECT_DAMA_ERROR(animate::load_pose_sequence(dir / "missing.npz", {}, avatar), "missing.npz");
+}
+
+TEST(Animate, FrameRangeParsing) {
+  const auto r = animate::parse_frame_range("3:40:2");
+  EXPECT_EQ(r.start, 3);
+  EXPECT_EQ(r.stop, 40);
+  EXPECT_EQ(r.step, 2);
+  EXPECT_EQ(animate::parse_frame_range("7").stop, 8);
+  EXPECT_EQ(animate::parse_frame_range("7:").stop, -1);
+  EXPECT_EQ(animate::parse_frame_range("::4").step, 4);
+  EXPECT_DAMA_ERROR(animate::parse_frame_range("a:b"), "frame range");
+  EXPECT_DAMA_ERROR(animate::parse_frame_range("5:3"), "0 ≤ a < b");
+  EXPECT_DAMA_ERROR(animate::parse_frame_range("0:4:0"), "step");
+}
