@@ -5,66 +5,18 @@
 #include <filesystem>
 
 #include "dama/animate/animate.h"
-#include "dama/body/builtin.h"
 #include "dama/core/error.h"
-#include "dama/core/labels.h"
 #include "dama/geometry/rotation.h"
 #include "dama/io/npz.h"
+#include "support/avatar_fixture.h"
 #include "support/test_support.h"
 
 using namespace dama;
+using test::dressed_avatar;
+using test::small_rig;
 namespace fs = std::filesystem;
 
 namespace {
-
-const model::BodyRig& small_rig() {
-  static const model::BodyRig rig =
-      model::make_body_rig(body::make_builtin_body({.target_faces = 5000}), 0);
-  return rig;
-}
-
-// Faces whose rest centre satisfies `keep` (on the canonical built-in body).
-at::Tensor faces_where(const model::PosedRig& rest, const std::function<bool(float, float)>& keep) {
-  const auto c = rest.surface.face_centres.contiguous();
-  const float* p = c.data_ptr<float>();
-  std::vector<std::int64_t> ids;
-  for (std::int64_t f = 0; f < c.size(0); ++f) {
-    if (keep(p[3 * f], p[3 * f + 1])) ids.push_back(f);
-  }
-  return torch::tensor(ids, torch::kLong);
-}
-
-avatar::Layer make_layer(const std::string& name, int label, const at::Tensor& faces,
-                         const model::PosedRig& rest, int copies, std::uint64_t seed) {
-  model::InitOptions o;
-  o.copies_per_face = copies;
-  avatar::Layer l{name, label,
-                  model::init_on_faces(faces, rest.surface, rest.face_half_extents, o)};
-  torch::manual_seed(seed);
-  l.gaussians.offset_raw = torch::rand({l.gaussians.size()}) * 3.5f - 9;  // softplus: 0.1 to 4 mm
-  l.gaussians.bary_logits = torch::randn({l.gaussians.size(), 3});
-  l.gaussians.features = torch::rand({l.gaussians.size(), 3});
-  return l;
-}
-
-// Skin everywhere, a "shirt" over the torso and upper arms, a jacket over the chest.
-avatar::LayeredAvatar dressed_avatar() {
-  avatar::LayeredAvatar a;
-  a.body.builtin_faces = 5000;
-  const model::PosedRig rest = model::pose_rig(small_rig(), a.body.params);
-  const auto all = torch::arange(small_rig().fine.num_faces(), torch::kLong);
-  a.layers.push_back(make_layer("skin", kSkin, all, rest, 1, 1));
-  a.layers.push_back(make_layer(
-      "upper", kUpper, faces_where(rest, [](float x, float y) { return y > 0.1f && y < 0.55f; }),
-      rest, 4, 2));
-  a.layers.push_back(make_layer(
-      "outer", kOuter,
-      faces_where(rest,
-                  [](float x, float y) { return y > 0.2f && y < 0.5f && std::abs(x) < 0.3f; }),
-      rest, 4, 3));
-  avatar::restack(a, rest.surface);
-  return a;
-}
 
 // T-pose (the built-in body's arms-out rest pose) → both elbows bent by up to 120°.
 std::vector<body::BodyParams> elbow_bend(int frames) {

@@ -189,4 +189,12 @@ void write_body_params(const std::filesystem::path& path, const BodyParams& para
   write_body_params_npz(path, params);
 }
 
+BodyParams canonical_params(const BodyParams& p) {
+  BodyParams c;
+  c.betas = p.betas.clone();
+  c.expression = p.expression.clone();
+  c.gender = p.gender;
+  return c;
+}
+
 }  // namespace dama::body

@@ -33,6 +33,9 @@ struct BodyParams {
   void validate(const std::string& source) const;
 };
 
+// The same body (betas, expression, gender) in the zero pose at the origin: canonical space.
+BodyParams canonical_params(const BodyParams& params);
+
 // AMASS SMPL-X order: global 3, body 63, jaw 3, leye 3, reye 3, left hand 45, right hand 45.
 // The hands must be axis-angle (decode PCA coefficients with BodyModel::full_pose first).
 at::Tensor to_pose165(const BodyParams& params);  // (165) float32

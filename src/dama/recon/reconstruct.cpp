@@ -48,14 +48,6 @@ avatar::BodyReference body_reference(const io::Dataset& dataset, const Reconstru
   return ref;
 }
 
-body::BodyParams canonical_params(const body::BodyParams& p) {
-  body::BodyParams c;
-  c.betas = p.betas;
-  c.expression = p.expression;
-  c.gender = p.gender;
-  return c;
-}
-
 void prepare_output(const ReconstructOptions& o) {
   const fs::path marker = o.out / "avatar.json";
   require(
@@ -177,7 +169,7 @@ ReconstructSummary reconstruct(const ReconstructOptions& o) {
   ctx.data = &data;
   ctx.rig = &rig;
   ctx.posed = model::pose_rig(rig, ref.params);
-  ctx.canonical = model::pose_rig(rig, canonical_params(ref.params));
+  ctx.canonical = model::pose_rig(rig, body::canonical_params(ref.params));
   ctx.seed = o.config.seed;
   ctx.checkpoints = &checkpoints;
   ctx.checkpoint_every = std::max(1, o.config.checkpoint_every);

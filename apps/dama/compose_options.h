@@ -1,0 +1,24 @@
+#pragma once
+// Options shared by `dama transfer` and `dama layers`.
+#include <CLI/CLI.hpp>
+
+#include "dama/compose/refine.h"
+
+namespace dama::cli {
+
+struct ComposeArgs {
+  compose::RefineOptions refine;
+  std::string body_model;
+  bool overwrite = false;
+};
+
+inline void add_compose_options(CLI::App& cmd, ComposeArgs& a) {
+  cmd.add_option("--iterations", a.refine.iterations, "refinement iterations (default 200)");
+  cmd.add_option("--views", a.refine.views, "refinement views around the body (default 12)");
+  cmd.add_option("--res", a.refine.resolution, "refinement render size in pixels (default 256)");
+  cmd.add_option("--seed", a.refine.seed, "refinement random seed (default 0)");
+  cmd.add_option("--body-model", a.body_model, "SMPL-X model file or folder (smplx avatars)");
+  cmd.add_flag("--overwrite", a.overwrite, "replace an existing --out avatar directory");
+}
+
+}  // namespace dama::cli
