@@ -1,0 +1,34 @@
+#pragma once
+// A summary of a mesh file read with assimp (any format it knows: glTF/GLB, FBX, OBJ, PLY, ...),
+// enough to check what another tool will see in a file: meshes, triangles, bones and weights.
+#include <ATen/core/Tensor.h>
+
+#include <cstdint>
+#include <filesystem>
+#include <string>
+#include <vector>
+
+namespace dama::io {
+
+struct ImportedMesh {
+  std::string name;
+  int64_t num_vertices = 0;
+  int64_t num_faces = 0;  // after triangulation
+  bool has_normals = false;
+  bool has_colors = false;
+  std::vector<std::string> bone_names;  // one per bone
+  at::Tensor bone_weight_sums;          // (V) float32 sum of all bone weights on each vertex
+  at::Tensor vertices;                  // (V,3) float32 as imported
+};
+
+struct ImportedScene {
+  std::vector<ImportedMesh> meshes;
+  int64_t num_nodes = 0;  // nodes of the scene graph, root included
+  int64_t num_materials = 0;
+};
+
+// Reads `path` with triangulation only (vertices are not merged). Throws dama::Error naming the
+// file when it is missing or assimp cannot read it.
+ImportedScene import_scene(const std::filesystem::path& path);
+
+}  // namespace dama::io
