@@ -45,7 +45,8 @@ at::Tensor overlap_margins(const avatar::LayeredAvatar& a, const std::string& in
 }  // namespace
 
 TEST(Compose, TransferOntoAnIdenticalBodyReproducesTheSourceMeans) {
-  const auto source = dressed_avatar({"skin", "upper", "outer"});
+  auto source = dressed_avatar({"skin", "upper", "outer"});
+  avatar::restack(source, own_surface(source), compose::kDefaultStackGap);
   auto target = source;
   compose::remove_layer(target, "upper");
   compose::TransferOptions o;
@@ -101,7 +102,7 @@ TEST(Compose, ReorderingSwapsWhichLayerIsOutsideWhereverTheyOverlap) {
   compose::reorder_layers(a, {"upper", "lower"});
   EXPECT_EQ(a.layers[1].name, "upper");
   EXPECT_EQ(a.layers[2].name, "lower");
-  const auto r = compose::restack_and_refine(a, small_rig(), {}, {});
+  const auto r = compose::restack_and_refine(a, small_rig(), {}, {}, compose::kDefaultStackGap);
   const auto after = overlap_margins(a, "upper", "lower");
   EXPECT_EQ(after.numel(), before.numel());
   EXPECT_GT(after.min().item<float>(), 0.f);
@@ -118,8 +119,9 @@ TEST(Compose, StackingASecondGarmentOfOneKindGoesOnTop) {
   const auto r = compose::transfer_layer(source, target, small_rig(), o);
   EXPECT_EQ(r.name, "upper_2");
   EXPECT_EQ(target.find("upper_2"), 2);  // above the first upper, below the outer garment
-  EXPECT_GT(overlap_margins(target, "upper", "upper_2").min().item<float>(), 0.f);
-  EXPECT_GT(overlap_margins(target, "upper_2", "outer").min().item<float>(), 0.f);
+  const float gap = static_cast<float>(compose::kDefaultStackGap);
+  EXPECT_GE(overlap_margins(target, "upper", "upper_2").min().item<float>(), gap - 1e-6f);
+  EXPECT_GE(overlap_margins(target, "upper_2", "outer").min().item<float>(), gap - 1e-6f);
   EXPECT_DOUBLE_EQ(r.report.check.worst_layer_offset_violation(), 0.0);
 }
 

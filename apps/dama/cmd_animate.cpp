@@ -80,7 +80,8 @@ void setup(CLI::App& cmd) {
     dama::log_info(r.frames.size(), " frames in ", args->out, "; worst frame: body penetration ",
                    r.worst_body_paper, " % (paper metric), ", r.worst_body_exact,
                    " % (exact); layers below a lower layer ", r.worst_layer_offset,
-                   " % (offsets along the normal ray), ", r.worst_layer_height, " % (heights above the face)");
+                   " % (offsets along the normal ray), ", r.worst_layer_height,
+                   " % (heights above the face)");
     if (!r.video.empty()) dama::log_info("video: ", r.video);
   });
 }

@@ -46,8 +46,9 @@ void setup(CLI::App& cmd) {
       std::fputs(dama::compose::layer_table(r).c_str(), stdout);
       return;
     }
-    const auto r = dama::compose::restack_and_refine(
-        avatar, rig, dama::compose::split_names(args->refine), args->compose.refine);
+    const auto r =
+        dama::compose::restack_and_refine(avatar, rig, dama::compose::split_names(args->refine),
+                                          args->compose.refine, args->compose.gap_mm / 1000);
     const dama::Json report = {{"operation", "layers"},
                                {"avatar", args->avatar},
                                {"order", args->order},

@@ -57,8 +57,9 @@ void setup(CLI::App& app) {
   app.add_option("--train-views", s.rig.train_views, "training views on the circle (default 20)");
   app.add_option("--test-views", s.rig.test_views, "test views (default 12)");
   app.add_option("--fov", s.rig.fov_x_deg, "horizontal field of view, degrees (default 48.5)");
-  app.add_option("--radius", s.rig.radius,
-                 "camera distance in metres (default: the smallest >= 1.5 m that frames the subject)");
+  app.add_option(
+      "--radius", s.rig.radius,
+      "camera distance in metres (default: the smallest >= 1.5 m that frames the subject)");
   app.add_option("--fit-noise-deg", s.fit_noise.rotation_deg,
                  "fitted body: joint rotation noise, degrees (default 3)");
   app.add_option("--fit-noise-shape", s.fit_noise.shape,
@@ -70,7 +71,8 @@ void setup(CLI::App& app) {
   app.callback([o] { run(*o); });
 }
 
-const dama::cli::Registration reg("synth", "write a synthetic clothed-avatar dataset with ground truth",
+const dama::cli::Registration reg("synth",
+                                  "write a synthetic clothed-avatar dataset with ground truth",
                                   setup);
 
 }  // namespace

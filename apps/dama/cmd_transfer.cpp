@@ -43,6 +43,7 @@ void setup(CLI::App& cmd) {
     o.name = args->name;
     o.replace = dama::compose::split_names(args->replace);
     o.order = dama::compose::split_names(args->order);
+    o.gap = args->compose.gap_mm / 1000;
     o.refine = !args->no_refine;
     o.refine_options = args->compose.refine;
     o.previews = args->previews;

@@ -2,17 +2,20 @@
 // Options shared by `dama transfer` and `dama layers`.
 #include <CLI/CLI.hpp>
 
-#include "dama/compose/refine.h"
+#include "dama/compose/transfer.h"
 
 namespace dama::cli {
 
 struct ComposeArgs {
   compose::RefineOptions refine;
+  double gap_mm = 1000 * compose::kDefaultStackGap;
   std::string body_model;
   bool overwrite = false;
 };
 
 inline void add_compose_options(CLI::App& cmd, ComposeArgs& a) {
+  cmd.add_option("--gap-mm", a.gap_mm,
+                 "gap between stacked layers in millimetres (default 2; 0 = the paper's rule)");
   cmd.add_option("--iterations", a.refine.iterations, "refinement iterations (default 200)");
   cmd.add_option("--views", a.refine.views, "refinement views around the body (default 12)");
   cmd.add_option("--res", a.refine.resolution, "refinement render size in pixels (default 256)");

@@ -157,16 +157,18 @@ model::BodyRig make_rig(const BodyReference& ref, const std::string& source) {
   return model::make_body_rig(load_body_model(ref, source), ref.subdivide);
 }
 
-void restack(LayeredAvatar& avatar, const model::AnchorSurface& surface) {
+void restack(LayeredAvatar& avatar, const model::AnchorSurface& surface, double gap) {
   at::NoGradGuard no_grad;
   const std::int64_t nf = surface.faces.size(0);
-  at::Tensor top = at::zeros({nf}, at::kFloat);  // largest total offset so far, per face
+  at::Tensor top = at::zeros({nf}, at::kFloat);      // largest total offset so far, per face
+  at::Tensor covered = at::zeros({nf}, at::kFloat);  // 1 where a layer is already stacked
   for (auto& layer : avatar.layers) {
     auto& g = layer.gaussians;
     if (g.size() == 0) continue;
-    g.offset_base = top.index_select(0, g.face_id).clone();
+    g.offset_base = (top + gap * covered).index_select(0, g.face_id).clone();
     const auto total = model::offsets(g, surface);
     model::raise_face_maximum(top, g.face_id, total);
+    covered.index_fill_(0, g.face_id, 1.f);
   }
 }
 

@@ -50,8 +50,11 @@ body::BodyModel load_body_model(const BodyReference& body, const std::string& so
 model::BodyRig make_rig(const BodyReference& body, const std::string& source);
 
 // Sets each layer's offset_base so that, on every face, it starts on top of the largest total
-// offset of the layers below it (REFERENCE.md §C "Stacking"), in the avatar's current order.
-void restack(LayeredAvatar& avatar, const model::AnchorSurface& surface);
+// offset of the layers below it (REFERENCE.md §C "Stacking"), in the avatar's current order,
+// plus `gap` metres on faces that a lower layer covers (a cloth thickness: splats are composited
+// in the order of their centres' depths, which cannot separate layers a fraction of a surfel
+// apart).
+void restack(LayeredAvatar& avatar, const model::AnchorSurface& surface, double gap = 0);
 
 // Every layer's world splats concatenated in stacking order; layer_of: (N) int64 layer index.
 struct AvatarSplats {

@@ -2,6 +2,7 @@
 
 #include <ATen/ATen.h>
 
+#include <cmath>
 #include <cstdio>
 #include <map>
 #include <sstream>
@@ -43,7 +44,8 @@ void write_previews(const fs::path& dir, const std::string& stem, const avatar::
 
 ComposeReport restack_and_refine(avatar::LayeredAvatar& avatar, const model::BodyRig& rig,
                                  const std::vector<std::string>& refine,
-                                 const RefineOptions& options) {
+                                 const RefineOptions& options, double gap) {
+  require(std::isfinite(gap) && gap >= 0, "--gap-mm", "the stacking gap must be ≥ 0");
   const model::PosedRig posed = model::pose_rig(rig, avatar.body.params);
   std::map<std::string, model::AnchoredGaussians> before;
   for (const auto& name : refine) {
@@ -51,7 +53,7 @@ ComposeReport restack_and_refine(avatar::LayeredAvatar& avatar, const model::Bod
     require(i >= 0, "--refine", "no layer '" + name + "' to refine");
     before[name] = copy_gaussians(avatar.layers[i].gaussians);
   }
-  avatar::restack(avatar, posed.surface);
+  avatar::restack(avatar, posed.surface, gap);
   ComposeReport report;
   for (const auto& name : refine) {
     const int i = avatar.find(name);
@@ -62,7 +64,7 @@ ComposeReport restack_and_refine(avatar::LayeredAvatar& avatar, const model::Bod
     report.refined.emplace_back(name,
                                 refine_layer(avatar, i, before.at(name), posed.surface, options));
   }
-  if (!refine.empty()) avatar::restack(avatar, posed.surface);
+  if (!refine.empty()) avatar::restack(avatar, posed.surface, gap);
   report.check = eval::check_pose(avatar, rig, posed);
   return report;
 }
@@ -94,12 +96,12 @@ TransferResult transfer_layer(const avatar::LayeredAvatar& source, avatar::Layer
   r.name = layer.name;
   if (!o.previews.empty()) {
     avatar::LayeredAvatar stacked = target;
-    avatar::restack(stacked, surface);
+    avatar::restack(stacked, surface, o.gap);
     write_previews(o.previews, "stacked", stacked, surface, focus);
   }
   r.report = restack_and_refine(
       target, rig, o.refine ? std::vector<std::string>{r.name} : std::vector<std::string>{},
-      o.refine_options);
+      o.refine_options, o.gap);
   if (!o.previews.empty()) {
     write_previews(o.previews, "refined", target, surface, focus);
   }

@@ -19,16 +19,20 @@ struct ComposeReport {
 
 // Restacks `avatar` in its own pose; then each named layer is refined towards the way it looked
 // before the restack (RefineOptions), and the avatar is restacked again so the layers above the
-// refined ones sit on their new offsets. refine: layer names (may be empty).
+// refined ones sit on their new offsets. refine: layer names (may be empty); gap: metres
+// between stacked layers (avatar::restack).
 ComposeReport restack_and_refine(avatar::LayeredAvatar& avatar, const model::BodyRig& rig,
                                  const std::vector<std::string>& refine,
-                                 const RefineOptions& options);
+                                 const RefineOptions& options, double gap);
+
+constexpr double kDefaultStackGap = 0.002;  // metres: about a garment's thickness
 
 struct TransferOptions {
   std::string layer;                 // the source layer's name
   std::string name;                  // its name in the target (empty: the source's, made unique)
   std::vector<std::string> replace;  // target layers removed first
   std::vector<std::string> order;    // reorder_layers() after inserting (may name the new layer)
+  double gap = kDefaultStackGap;
   bool refine = true;
   RefineOptions refine_options;
   // When set: naive_*.png (copied, not stacked), stacked_*.png and refined_*.png, front and
