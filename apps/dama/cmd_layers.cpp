@@ -21,7 +21,7 @@ void setup(CLI::App& cmd) {
                  "new avatar directory (without it the layers and their checks are printed)");
   cmd.add_option("--order", args->order,
                  "new stacking order of (some of) the layers, body outwards: the named layers "
-                 "take their current slots in this order, e.g. lower,upper tucks the shirt in");
+                 "take their current slots in this order, e.g. upper,lower tucks the shirt in");
   cmd.add_option("--remove", args->remove, "layers to remove");
   cmd.add_option("--refine", args->refine,
                  "layers to refine towards their look before restacking (default none)");

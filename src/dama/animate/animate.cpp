@@ -37,7 +37,7 @@ Json frame_json(const FrameReport& f) {
           {"body_penetration_paper_percent", f.body_paper},
           {"body_penetration_exact_percent", f.body_exact},
           {"worst_layer_offset_violation_percent", f.layer_offset},
-          {"worst_layer_height_penetration_percent", f.layer_height},
+          {"worst_layer_height_violation_percent", f.layer_height},
           {"detail", f.detail}};
 }
 
@@ -47,7 +47,7 @@ FrameReport frame_from_json(const Json& j, const std::string& src) {
   f.body_paper = json_get<double>(j, "body_penetration_paper_percent", src);
   f.body_exact = json_get<double>(j, "body_penetration_exact_percent", src);
   f.layer_offset = json_get<double>(j, "worst_layer_offset_violation_percent", src);
-  f.layer_height = json_get<double>(j, "worst_layer_height_penetration_percent", src);
+  f.layer_height = json_get<double>(j, "worst_layer_height_violation_percent", src);
   f.detail = json_get_or<Json>(j, "detail", Json::object(), src);
   return f;
 }
@@ -161,7 +161,7 @@ Json to_json(const AnimationReport& r) {
           {"worst_body_penetration_paper_percent", r.worst_body_paper},
           {"worst_body_penetration_exact_percent", r.worst_body_exact},
           {"worst_layer_offset_violation_percent", r.worst_layer_offset},
-          {"worst_layer_height_penetration_percent", r.worst_layer_height},
+          {"worst_layer_height_violation_percent", r.worst_layer_height},
           {"video", r.video.empty() ? Json(nullptr) : Json(r.video)},
           {"video_note", r.video_note},
           {"per_frame", frames}};

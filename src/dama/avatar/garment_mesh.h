@@ -99,9 +99,9 @@ std::vector<GarmentMesh> extract_garment_meshes(const LayeredAvatar& avatar,
 std::vector<int> garment_layer_indices(const LayeredAvatar& avatar,
                                        const std::vector<std::string>& names);
 
-// A mesh extracted at the bind pose (on `bind`, the rig posed at body::canonical_params) as a skinned
-// mesh for io::write_glb: each vertex takes the four largest fine-body skinning weights of its
-// body vertex, renormalised; the joints are the body's, at their bind-pose transforms.
+// A mesh extracted at the bind pose (on `bind`, the rig posed at body::canonical_params) as a
+// skinned mesh for io::write_glb: each vertex takes the four largest fine-body skinning weights of
+// its body vertex, renormalised; the joints are the body's, at their bind-pose transforms.
 io::SkinnedMesh skinned_garment(const GarmentMesh& mesh, const model::BodyRig& rig,
                                 const model::PosedRig& bind);
 
