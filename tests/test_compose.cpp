@@ -159,3 +159,18 @@ TEST(Compose, WritingAnAvatarNeverLeavesAHalfWrittenDirectory) {
   EXPECT_FALSE(fs::exists(dir / "composed.partial"));
   EXPECT_FALSE(fs::exists(dir / "composed.old"));
 }
+
+TEST(Compose, RefiningTheOnlyLayerAgainstItselfLeavesItInPlace) {
+  auto a = dressed_avatar({"upper"});
+  const auto s = own_surface(a);
+  const auto before = model::means(a.layers[0].gaussians, s);
+  const auto reference = a.layers[0].gaussians;
+  const auto r = compose::refine_layer(a, 0, reference, s, quick_refine());
+  EXPECT_EQ(r.iterations, 15);
+  EXPECT_LT(r.loss_before, 1e-6);
+  EXPECT_LT((model::means(a.layers[0].gaussians, s) - before).norm(2, 1).max().item<double>(),
+            1e-4);
+  compose::RefineOptions bad = quick_refine();
+  bad.views = 0;
+  EXPECT_DAMA_ERROR(compose::refine_layer(a, 0, reference, s, bad), "views ≥ 1");
+}

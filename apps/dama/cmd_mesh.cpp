@@ -7,13 +7,13 @@
 #include <cmath>
 #include <cstdio>
 #include <memory>
-#include <sstream>
 #include <string>
 #include <vector>
 
 #include "command.h"
 #include "dama/avatar/garment_mesh.h"
 #include "dama/avatar/layered_avatar.h"
+#include "dama/compose/layers.h"
 #include "dama/core/error.h"
 #include "dama/core/json.h"
 #include "dama/core/labels.h"
@@ -36,15 +36,6 @@ struct Args {
   int iterations = 3, repair_rounds = 8;
   double inflate_mm = 2.0, clearance_mm = 0.5;
 };
-
-std::vector<std::string> split_names(const std::string& text) {
-  std::vector<std::string> out;
-  std::stringstream in(text);
-  for (std::string name; std::getline(in, name, ',');) {
-    if (!name.empty()) out.push_back(name);
-  }
-  return out;
-}
 
 // What assimp sees in a written GLB.
 struct GlbCheck {
@@ -163,7 +154,7 @@ void run(const Args& args) {
   fs::create_directories(out, ec);  // fail before the work, not after it
   dama::require(!ec, out.string(), "cannot create folder: " + ec.message());
   const std::vector<int> layers =
-      dama::avatar::garment_layer_indices(avatar, split_names(args.layers));
+      dama::avatar::garment_layer_indices(avatar, dama::compose::split_names(args.layers));
   dama::require(!layers.empty(), "--layers",
                 "the avatar has no garment layers (name skin or hair explicitly to mesh them)");
   dama::avatar::GarmentMeshOptions o;

@@ -92,16 +92,17 @@ RefineReport refine_layer(avatar::LayeredAvatar& avatar, int layer,
           "free-position layers have no barycentrics and offsets to refine");
   require(reference.size() == g.size() && at::equal(reference.face_id, g.face_id), "refine",
           "the reference must hold the same Gaussians on the same faces");
-  require(o.iterations >= 0 && o.views > 0 && o.resolution > 0, "refine", "bad options");
+  require(o.iterations >= 0 && o.views > 0 && o.resolution > 0, "refine",
+          "needs iterations ≥ 0, views ≥ 1 and a resolution ≥ 1");
   RefineReport report;
   if (g.size() == 0 || o.iterations == 0) return report;
   const int n = static_cast<int>(avatar.layers.size());
-  const avatar::AvatarSplats others =
-      avatar::avatar_splats(avatar, surface, layer_indices(avatar, 0, n, layer));
-  const std::vector<int> above_ids = layer_indices(avatar, layer + 1, n, -1);
-  const avatar::AvatarSplats above = above_ids.empty()
-                                         ? avatar::AvatarSplats{}
-                                         : avatar::avatar_splats(avatar, surface, above_ids);
+  // (avatar_splats takes an empty list as "every layer", so empty selections stay empty here.)
+  auto splats_of = [&](const std::vector<int>& ids) {
+    return ids.empty() ? avatar::AvatarSplats{} : avatar::avatar_splats(avatar, surface, ids);
+  };
+  const avatar::AvatarSplats others = splats_of(layer_indices(avatar, 0, n, layer));
+  const avatar::AvatarSplats above = splats_of(layer_indices(avatar, layer + 1, n, -1));
   const std::vector<ReferenceView> views = reference_views(reference, above, surface, o);
   const geometry::Vec3 eye = views[0].camera.centre();
   const auto centre =
