@@ -31,11 +31,11 @@ struct AnimateOptions {
   bool resume = false;        // skip frames whose PNG and check are already written
 };
 
-struct FrameReport {
+struct FrameReport {  // NOLINT(bugprone-exception-escape): Json() allocates
   std::int64_t source_frame = 0;
-  double body_paper = 0, body_exact = 0;       // % of Gaussians inside the body
+  double body_paper = 0, body_exact = 0;      // % of Gaussians inside the body
   double layer_offset = 0, layer_height = 0;  // worst layer, % (see eval::LayerOrderCheck)
-  Json detail;                                 // eval::to_json(PoseCheck)
+  Json detail;                                // eval::to_json(PoseCheck)
 };
 
 struct AnimationReport {
@@ -43,8 +43,7 @@ struct AnimationReport {
   std::string video;  // path of the MP4, empty when none was written
   std::string video_note;
   // Worst frame values over the sequence (%).
-  double worst_body_paper = 0, worst_body_exact = 0, worst_layer_offset = 0,
-         worst_layer_height = 0;
+  double worst_body_paper = 0, worst_body_exact = 0, worst_layer_offset = 0, worst_layer_height = 0;
 };
 
 // Checks one pose without rendering: the avatar posed by `params` (tests, transfer reports).

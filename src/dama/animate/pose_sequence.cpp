@@ -95,8 +95,9 @@ PoseSequence load_pose_sequence(const fs::path& path, const SequenceOptions& o,
     return make_pose_sequence({body::read_body_params(path)}, o.fps > 0 ? o.fps : 30, avatar, src);
   }
   body::Motion motion = body::read_amass_motion(path);
-  if (o.fps > 0 && std::abs(o.fps - motion.fps) > 1e-9)
+  if (o.fps > 0 && std::abs(o.fps - motion.fps) > 1e-9) {
     motion = body::resample_motion(motion, o.fps);
+  }
   const std::int64_t total = motion.num_frames();
   const std::int64_t stop = o.frames.stop < 0 ? total : std::min(o.frames.stop, total);
   require(o.frames.start < stop, src,

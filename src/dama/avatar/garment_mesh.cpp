@@ -266,8 +266,10 @@ std::vector<GarmentMesh> extract_garment_meshes(const LayeredAvatar& avatar,
   std::sort(layer_indices.begin(), layer_indices.end());
   layer_indices.erase(std::unique(layer_indices.begin(), layer_indices.end()), layer_indices.end());
   std::vector<GarmentMesh> out;
-  for (int i : layer_indices)
+  out.reserve(layer_indices.size());
+  for (int i : layer_indices) {
     out.push_back(extract_garment_mesh(avatar, i, posed, rig, options, out));
+  }
   return out;
 }
 
@@ -293,7 +295,10 @@ std::vector<int> garment_layer_indices(const LayeredAvatar& avatar,
     const int i = avatar.find(name);
     if (i < 0) {
       std::string known;
-      for (const auto& l : avatar.layers) known += (known.empty() ? "" : ", ") + l.name;
+      for (const auto& l : avatar.layers) {
+        if (!known.empty()) known += ", ";
+        known += l.name;
+      }
       throw Error("--layers", "the avatar has no layer '" + name + "' (layers: " + known + ")");
     }
     if (std::find(out.begin(), out.end(), i) == out.end()) out.push_back(i);

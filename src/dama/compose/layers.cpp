@@ -26,8 +26,9 @@ std::string layer_list(const avatar::LayeredAvatar& a) {
 
 int index_of(const avatar::LayeredAvatar& a, const std::string& name) {
   const int i = a.find(name);
-  if (i < 0)
+  if (i < 0) {
     throw Error("layers", "no layer '" + name + "' (the avatar has " + layer_list(a) + ")");
+  }
   return i;
 }
 
@@ -53,7 +54,7 @@ void require_same_topology(const avatar::LayeredAvatar& a, const avatar::Layered
 std::string unique_layer_name(const avatar::LayeredAvatar& avatar, const std::string& base) {
   if (avatar.find(base) < 0) return base;
   for (int k = 2;; ++k) {
-    const std::string name = base + "_" + std::to_string(k);
+    std::string name = base + "_" + std::to_string(k);
     if (avatar.find(name) < 0) return name;
   }
 }

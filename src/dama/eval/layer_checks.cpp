@@ -7,7 +7,6 @@
 #include <limits>
 #include <sstream>
 
-
 namespace dama::eval {
 namespace {
 

@@ -187,8 +187,9 @@ int add_floats(Buffers& b, const at::Tensor& values, const char* type, int targe
 int add_joints(Buffers& b, const at::Tensor& joints) {
   std::string bytes;
   const std::int64_t* p = joints.data_ptr<std::int64_t>();
-  for (std::int64_t i = 0; i < joints.numel(); ++i)
+  for (std::int64_t i = 0; i < joints.numel(); ++i) {
     put_u16(bytes, static_cast<std::uint16_t>(p[i]));
+  }
   return b.add_accessor(b.add_view(bytes, kArrayBuffer), kUnsignedShort, joints.size(0), "VEC4");
 }
 

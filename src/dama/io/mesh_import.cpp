@@ -29,7 +29,7 @@ ImportedMesh summarise(const aiMesh& m) {
   out.has_colors = m.HasVertexColors(0);
   out.vertices = at::empty({out.num_vertices, 3}, at::kFloat);
   float* v = out.vertices.data_ptr<float>();
-  for (unsigned i = 0; i < m.mNumVertices; ++i) {
+  for (std::size_t i = 0; i < m.mNumVertices; ++i) {
     v[3 * i] = m.mVertices[i].x;
     v[3 * i + 1] = m.mVertices[i].y;
     v[3 * i + 2] = m.mVertices[i].z;
@@ -59,8 +59,9 @@ ImportedScene import_scene(const fs::path& path) {
   require(scene != nullptr && !(scene->mFlags & AI_SCENE_FLAGS_INCOMPLETE), source,
           std::string("assimp cannot read it: ") + importer.GetErrorString());
   ImportedScene out;
-  for (unsigned i = 0; i < scene->mNumMeshes; ++i)
+  for (unsigned i = 0; i < scene->mNumMeshes; ++i) {
     out.meshes.push_back(summarise(*scene->mMeshes[i]));
+  }
   out.num_nodes = count_nodes(scene->mRootNode);
   out.num_materials = scene->mNumMaterials;
   return out;
