@@ -10,7 +10,12 @@
 #include <iterator>
 #include <thread>
 
+#include "dama/avatar/avatar_render.h"
+#include "dama/avatar/layered_avatar.h"
 #include "dama/core/json.h"
+#include "dama/core/labels.h"
+#include "dama/io/dataset.h"
+#include "dama/render/mesh_renderer.h"
 #include "support/test_support.h"
 
 namespace fs = std::filesystem;
@@ -41,23 +46,25 @@ struct Pipeline {
               0);
     // At 96² (the preset's) a one-pixel rasterizer filter is a large share of an arm's width.
     std::ofstream(config) << R"({"resolution": 256, "checkpoint_every": 10})";
+    // The reconstruction must not need the ground truth: it is out of the dataset meanwhile.
+    fs::rename(data / "gt", dir / "gt_hidden");
     EXPECT_EQ(run("reconstruct --preset test --config " + config.string() + " --data " +
                   data.string() + " --out " + avatar.string()),
               0);
+    fs::rename(dir / "gt_hidden", data / "gt");
   }
 };
 
 void expect_complete_avatar_with_lifted_labels(const Pipeline& p) {
   for (const char* f :
        {"avatar.json", "config.json", "body.npz", "summary.json", "export/posed/full.ply",
-        "export/canonical/full.ply", "renders/test_000_full.png"}) {
+        "export/canonical/full.ply", "renders/test_000_full.png", "face_labels.npz"}) {
     EXPECT_TRUE(fs::exists(p.avatar / f)) << f;
   }
   const Json summary = read_json(p.avatar / "summary.json");
-  // Labels where the body is seen, per face against the truth, and over whole images (which also
-  // counts the gap between loose garment silhouettes and the body-tight stage-1 Gaussians).
+  // Labels where the body is seen, and over whole images (which also counts the gap between
+  // loose garment silhouettes and the body-tight stage-1 Gaussians); per face in eval below.
   EXPECT_GE(summary.at("stage1_train_view_miou_on_body").get<double>(), 0.9);
-  EXPECT_GE(summary.at("stage1_face_miou").get<double>(), 0.9);
   EXPECT_GE(summary.at("stage1_train_view_miou").get<double>(), 0.8);
 }
 
@@ -72,9 +79,47 @@ void expect_no_penetration(const Pipeline& p) {
   EXPECT_GT(m.at("penetration_paper").at("points").get<int64_t>(), 1000);
   EXPECT_GT(m.at("psnr").get<double>(), 15.0);
   EXPECT_EQ(m.at("lpips").get<std::string>(), "n/a (no LPIPS weights)");
+  EXPECT_GE(m.at("face_label_miou").at("stage1").get<double>(), 0.9);
+  EXPECT_GE(m.at("face_label_miou").at("stage2").get<double>(), 0.9);
   for (const auto& [name, layer] : m.at("layers").items()) {
     EXPECT_EQ(layer.at("order_violation_percent").get<double>(), 0.0) << name;
+    EXPECT_GT(layer.at("offset_error").at("measured").get<int64_t>(), 0) << name;
   }
+  // Garments start at the visual hull and end near their surface, not glued to the body.
+  EXPECT_LT(m.at("garment_offset_error").at("median_abs_mm").get<double>(), 8.0);
+  EXPECT_TRUE(fs::exists(p.avatar / "offset_error.png"));
+}
+
+// Removing any garment leaves skin, not background, inside the body's silhouette (eroded by a
+// pixel) in every test view.
+void expect_no_hole_where_a_garment_was(const Pipeline& p) {
+  const avatar::LayeredAvatar full = avatar::load_avatar(p.avatar);
+  const model::PosedRig posed =
+      model::pose_rig(avatar::make_rig(full.body, "avatar"), full.body.params);
+  const io::Dataset data = io::read_dataset(p.data);
+  int removed = 0;
+  for (const auto& layer : full.layers) {
+    if (!is_garment(layer.label)) continue;
+    avatar::LayeredAvatar a = full;
+    a.layers.erase(a.layers.begin() + a.find(layer.name));
+    std::int64_t holes = 0, inside_pixels = 0;
+    for (int v : data.split_indices("test")) {
+      const auto& cam = data.views[v].camera;
+      const auto r = avatar::render_avatar(a, posed.surface, cam);
+      render::MeshRenderInput body;
+      body.vertices = posed.surface.vertices;
+      body.faces = posed.surface.faces;
+      const auto inside = (render::render_mesh(body, cam).face_id >= 0).to(at::kFloat);
+      const auto eroded =
+          -at::max_pool2d(-inside.view({1, 1, cam.height, cam.width}), {3, 3}, {1, 1}, {1, 1})
+               .view({cam.height, cam.width});
+      holes += ((eroded > 0.5) & (r.alpha.squeeze(2) < 0.5)).sum().item<std::int64_t>();
+      inside_pixels += (eroded > 0.5).sum().item<std::int64_t>();
+    }
+    EXPECT_EQ(holes, 0) << "without " << layer.name << ", of " << inside_pixels << " pixels";
+    ++removed;
+  }
+  EXPECT_GE(removed, 2);
 }
 
 void expect_killed_run_resumes_to_the_same_avatar(const Pipeline& p) {
@@ -126,6 +171,10 @@ TEST(EndToEnd, SynthReconstructEvaluateAndResume) {
   {
     SCOPED_TRACE("evaluation");
     expect_no_penetration(p);
+  }
+  {
+    SCOPED_TRACE("garment removal");
+    expect_no_hole_where_a_garment_was(p);
   }
   {
     SCOPED_TRACE("kill and resume");

@@ -29,6 +29,7 @@ struct Args {
   int res = 256;
   std::string out = "results";
   std::string variants = "dama,signed,free,no_label_smoothness,no_stage2,2dgs";
+  double fit_noise = 1;  // × dama synth's default fitting noise (0: the exact body)
 };
 
 struct Variant {
@@ -47,6 +48,28 @@ const std::vector<Variant>& all_variants() {
       {"no_stage2", "without stage 2",
        [](dama::recon::ReconConfig& c) { c.stage2.enabled = false; }},
       {"2dgs", "plain 2DGS", [](dama::recon::ReconConfig& c) { c.method = "2dgs"; }},
+      // Stage-3 recipe ablations (one switch each, then all of them: the previous recipe).
+      {"no_hull", "offsets start on the body, not at the visual hull",
+       [](dama::recon::ReconConfig& c) { c.stage3.init_offsets_from_hull = false; }},
+      {"decay_position", "position rates decayed in stage 3",
+       [](dama::recon::ReconConfig& c) { c.stage3.decay_position = true; }},
+      {"grey_init", "colours start grey",
+       [](dama::recon::ReconConfig& c) { c.stage3.init_color_from_images = false; }},
+      {"no_skin_under", "no skin under the garments",
+       [](dama::recon::ReconConfig& c) { c.stage3.skin_under_garments = false; }},
+      {"distance_on_mean", "L_d on the lifted mean",
+       [](dama::recon::ReconConfig& c) { c.stage3.distance_on_surface = false; }},
+      {"hair_priors", "L_d and L_r on hair too",
+       [](dama::recon::ReconConfig& c) { c.stage3.hair_priors = true; }},
+      {"joint_no_rotations", "joint step without rotations",
+       [](dama::recon::ReconConfig& c) { c.stage3.joint_rotations = false; }},
+      {"previous_recipe", "all of the above (the previous stage 3)",
+       [](dama::recon::ReconConfig& c) {
+         auto& s = c.stage3;
+         s.init_offsets_from_hull = s.init_color_from_images = s.skin_under_garments = false;
+         s.distance_on_surface = s.joint_rotations = false;
+         s.decay_position = s.hair_priors = true;
+       }},
   };
   return v;
 }
@@ -93,14 +116,18 @@ double seconds_since(std::chrono::steady_clock::time_point t) {
 // Synthesises (if needed), reconstructs (if needed, resuming) and evaluates one run; returns
 // {metrics, summary, wall seconds}.
 dama::Json run_one(const Args& a, int subject, const Variant& v) {
-  const fs::path data = fs::path(a.out) / "data" / ("subject_" + std::to_string(subject));
+  const std::string tag = "subject_" + std::to_string(subject);
+  const fs::path data = fs::path(a.out) / "data" / tag;
   if (!fs::exists(data / "synth.json")) {
     dama::synth::SynthOptions s;
     s.subject = subject;
     s.resolution = a.res;
+    s.fit_noise.rotation_deg *= a.fit_noise;
+    s.fit_noise.shape *= a.fit_noise;
+    s.fit_noise.translation *= a.fit_noise;
     dama::synth::synthesize(s, data);
   }
-  const fs::path run = fs::path(a.out) / "runs" / ("subject_" + std::to_string(subject)) / v.name;
+  const fs::path run = fs::path(a.out) / "runs" / tag / v.name;
   const fs::path record = run / "bench.json";
   if (fs::exists(record)) return dama::read_json(record);
   dama::log_info("bench: subject ", subject, ", ", v.description);
@@ -113,7 +140,9 @@ dama::Json run_one(const Args& a, int subject, const Variant& v) {
   o.resume = fs::exists(run / "config.json");
   dama::recon::reconstruct(o);
   const double wall = seconds_since(start);
-  const dama::eval::EvalResult m = dama::eval::evaluate(dama::avatar::load_avatar(run), data);
+  dama::eval::EvalOptions eo;
+  eo.offset_histogram_png = (run / "offset_error.png").string();
+  const dama::eval::EvalResult m = dama::eval::evaluate(dama::avatar::load_avatar(run), data, eo);
   const dama::Json j = {{"subject", subject},
                         {"variant", v.name},
                         {"reconstruct_seconds", wall},
@@ -169,9 +198,12 @@ void variant_rows(std::ostringstream& md, const Runs& runs,
 std::string tables(const Args& a, const std::vector<int>& subjects, const Runs& runs) {
   std::ostringstream md;
   md << "# dama bench\n\nCommand: `dama bench --subjects " << a.subjects << " --preset " << a.preset
-     << " --res " << a.res << " --variants " << a.variants << " --out " << a.out
-     << "`\n\nMeans over " << subjects.size() << " synthetic subjects (" << a.subjects
-     << "), test views at " << a.res << "². LPIPS: "
+     << " --res " << a.res << " --fit-noise " << a.fit_noise << " --variants " << a.variants
+     << " --out " << a.out << "`\n\nMeans over " << subjects.size() << " synthetic subjects ("
+     << a.subjects << "), test views at " << a.res << "², fitted body with "
+     << (a.fit_noise == 0 ? std::string("no fitting noise (the exact body)")
+                          : cell(a.fit_noise, 1) + " × dama synth's default fitting noise")
+     << ". LPIPS: "
      << "n/a (no LPIPS weights). Penetration of all Gaussian means into the posed fitted body.\n\n";
   auto runs_of = [&runs](const std::string& variant) -> const std::vector<dama::Json>* {
     const auto it = runs.find(variant);
@@ -192,8 +224,8 @@ std::string tables(const Args& a, const std::vector<int>& subjects, const Runs& 
                   {"/metrics/penetration_exact/rate_percent", 2},
                   {"/reconstruct_seconds", 0}});
     md << "\n";
-    md << "## Table 2: per garment (DAMA)\n\n| layer | CD (mm) ↓ | subjects with it |\n| --- | "
-          "---: | ---: |\n";
+    md << "## Table 2: per layer (DAMA)\n\n| layer | CD (mm) ↓ | offset error, median (mm) ↓ | "
+          "90th percentile (mm) ↓ | subjects with it |\n| --- | ---: | ---: | ---: | ---: |\n";
     for (int label : dama::default_layer_order()) {
       const std::string name = dama::label_name(label);
       int n = 0;
@@ -201,8 +233,10 @@ std::string tables(const Args& a, const std::vector<int>& subjects, const Runs& 
         n += x.contains(dama::Json::json_pointer("/metrics/layers/" + name)) ? 1 : 0;
       if (n == 0) continue;
       md << "| " << name << " | "
-         << cell(mean_of(*r, "/metrics/layers/" + name + "/chamfer/mean_mm"), 2) << " | " << n
-         << " |\n";
+         << cell(mean_of(*r, "/metrics/layers/" + name + "/chamfer/mean_mm"), 2) << " | "
+         << cell(mean_of(*r, "/metrics/layers/" + name + "/offset_error/median_abs_mm"), 2) << " | "
+         << cell(mean_of(*r, "/metrics/layers/" + name + "/offset_error/p90_abs_mm"), 2) << " | "
+         << n << " |\n";
     }
     md << "\n";
   }
@@ -223,8 +257,22 @@ std::string tables(const Args& a, const std::vector<int>& subjects, const Runs& 
                {{"/metrics/miou", 4},
                 {"/metrics/macc", 4},
                 {"/metrics/mf1", 4},
-                {"/summary/stage1_face_miou", 4},
-                {"/summary/stage2_face_miou", 4}});
+                {"/metrics/face_label_miou/stage1", 4},
+                {"/metrics/face_label_miou/stage2", 4}});
+  md << "\n## Table 5: stage-3 recipe ablation\n\n| variant | PSNR ↑ | SSIM ↑ | mIoU ↑ | garment "
+        "offset error, median (mm) ↓ | 90th percentile (mm) ↓ | CD (mm) ↓ | PR (%) ↓ | reconstruct "
+        "(s) |\n| --- | ---: | ---: | ---: | ---: | ---: | ---: | ---: | ---: |\n";
+  variant_rows(md, runs,
+               {"dama", "no_hull", "decay_position", "grey_init", "no_skin_under",
+                "distance_on_mean", "hair_priors", "joint_no_rotations", "previous_recipe"},
+               {{"/metrics/psnr", 2},
+                {"/metrics/ssim", 4},
+                {"/metrics/miou", 4},
+                {"/metrics/garment_offset_error/median_abs_mm", 2},
+                {"/metrics/garment_offset_error/p90_abs_mm", 2},
+                {"/metrics/chamfer/mean_mm", 2},
+                {"/metrics/penetration_paper/rate_percent", 2},
+                {"/reconstruct_seconds", 0}});
   return md.str();
 }
 
@@ -248,9 +296,15 @@ void setup(CLI::App& cmd) {
   cmd.add_option("--preset", a->preset, "reconstruction preset (default fast)");
   cmd.add_option("--res", a->res, "image resolution of the synthesised data (default 256)");
   cmd.add_option("--out", a->out, "results directory (default results)");
+  cmd.add_option("--fit-noise", a->fit_noise,
+                 "body-fit noise of the synthesised data, × dama synth's default (default 1; 0: "
+                 "exact fit)")
+      ->check(CLI::NonNegativeNumber);
   cmd.add_option(
       "--variants", a->variants,
-      "comma-separated: dama, signed, free, no_label_smoothness, no_stage2, 2dgs (default all)");
+      "comma-separated: dama, signed, free, no_label_smoothness, no_stage2, 2dgs, and the stage-3 "
+      "recipe ablations no_hull, decay_position, grey_init, no_skin_under, distance_on_mean, "
+      "hair_priors, joint_no_rotations, previous_recipe (default: the first six)");
   cmd.callback([a] { run(*a); });
 }
 

@@ -87,6 +87,7 @@ void run(const Args& a) {
   const dama::avatar::LayeredAvatar avatar = dama::avatar::load_avatar(avatar_dir);
   dama::eval::EvalOptions eo;
   eo.renders_dir = renders.string();
+  eo.offset_histogram_png = (out / "offset_error.png").string();
   const dama::eval::EvalResult metrics = dama::eval::evaluate(avatar, data, eo);
   dama::write_json(out / "metrics.json", dama::eval::to_json(metrics));
 

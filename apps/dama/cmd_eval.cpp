@@ -29,6 +29,7 @@ void setup(CLI::App& cmd) {
     o.lpips_model = args->lpips_model;
     o.body_model_path = args->body_model;
     o.renders_dir = args->renders;
+    o.offset_histogram_png = args->avatar + "/offset_error.png";
     const dama::eval::EvalResult r = dama::eval::evaluate(avatar, args->data, o);
     const std::string out = args->out.empty() ? args->avatar + "/metrics.json" : args->out;
     dama::write_json(out, dama::eval::to_json(r));

@@ -93,6 +93,12 @@ void save_avatar(const fs::path& dir, const LayeredAvatar& avatar) {
                       {"gaussians", l.gaussians.size()}});
   }
   body::write_body_params_npz(dir / "body.npz", avatar.body.params);
+  if (avatar.face_labels.stage1.defined() && avatar.face_labels.stage2.defined()) {
+    io::Npz npz;
+    npz.arrays["stage1"] = avatar.face_labels.stage1.to(at::kLong).contiguous();
+    npz.arrays["stage2"] = avatar.face_labels.stage2.to(at::kLong).contiguous();
+    io::write_npz(dir / "face_labels.npz", npz);
+  }
   const Json j = {{"version", kAvatarVersion},
                   {"layers", layers},
                   {"body",
@@ -122,6 +128,14 @@ LayeredAvatar load_avatar(const fs::path& dir) {
   avatar.body.params =
       body::read_body_params_npz(dir / json_get<std::string>(body, "params", src + ": body"));
   avatar.config = json_get_or<Json>(j, "config", Json::object(), src);
+  if (fs::exists(dir / "face_labels.npz")) {
+    const io::Npz npz = io::read_npz(dir / "face_labels.npz");
+    for (const auto& [key, t] : {std::pair{"stage1", &avatar.face_labels.stage1},
+                                 std::pair{"stage2", &avatar.face_labels.stage2}}) {
+      *t = npz.get(key).to(at::kLong);
+      require(t->dim() == 1, npz.source, std::string("array '") + key + "' must be 1-D");
+    }
+  }
   const Json layers = json_get<Json>(j, "layers", src);
   require(layers.is_array(), src, "'layers' must be an array");
   for (std::size_t i = 0; i < layers.size(); ++i) {

@@ -5,6 +5,7 @@
 //   layers/<name>.npz   face_id, bary_logits, offset_raw, offset_base, rot_rel, log_scale,
 //                       opacity (activated, (0,1)), color (RGB), [local_xyz for `free`]
 //   body.npz      the body parameters the avatar was reconstructed in
+//   face_labels.npz  stage1, stage2: (F) int64 anchor-face labels of the reconstruction
 #include <filesystem>
 #include <string>
 #include <vector>
@@ -31,9 +32,16 @@ struct BodyReference {
   body::BodyParams params;
 };
 
+// The label of every anchor face after label lifting and after its refinement (stages 1, 2).
+struct FaceLabels {
+  at::Tensor stage1;  // (F) int64, undefined when unknown
+  at::Tensor stage2;  // (F) int64
+};
+
 struct LayeredAvatar {
   std::vector<Layer> layers;  // stacking order, body outwards
   BodyReference body;
+  FaceLabels face_labels;
   Json config = Json::object();
 
   int find(const std::string& name) const;  // −1 when absent

@@ -45,4 +45,8 @@ const std::vector<int>& default_layer_order() {
   return order;
 }
 
+bool is_garment(int id) {
+  return id == kShoes || id == kUpper || id == kLower || id == kOuter;
+}
+
 }  // namespace dama

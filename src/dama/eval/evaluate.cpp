@@ -5,6 +5,7 @@
 
 #include <cmath>
 #include <cstdio>
+#include <memory>
 #include <sstream>
 
 #include "dama/avatar/avatar_render.h"
@@ -15,6 +16,7 @@
 #include "dama/io/dataset.h"
 #include "dama/io/image.h"
 #include "dama/io/mesh_io.h"
+#include "dama/io/npz.h"
 #include "dama/losses/image_losses.h"
 
 namespace fs = std::filesystem;
@@ -53,8 +55,75 @@ std::optional<at::Tensor> gt_points(const fs::path& data, const std::string& nam
   return io::read_ply_mesh(path).vertices;
 }
 
-at::Tensor all_means(const avatar::LayeredAvatar& a, const model::AnchorSurface& s) {
-  return avatar::avatar_splats(a, s).geometry.means;
+// The offset errors of every layer whose true surface is in gt/, and of the garments together.
+void add_offset_errors(const avatar::LayeredAvatar& avatar, const model::AnchorSurface& surface,
+                       const fs::path& data, EvalResult& r) {
+  std::map<int, std::shared_ptr<geometry::MeshDistance>> truth;
+  std::vector<at::Tensor> heights, truths;
+  std::int64_t garment_gaussians = 0;
+  for (const auto& layer : avatar.layers) {
+    const fs::path path = data / "gt" / (label_name(layer.label) + ".ply");
+    if (!fs::exists(path)) continue;
+    auto& t = truth[layer.label];
+    if (!t) {
+      const io::MeshData mesh = io::read_ply_mesh(path);
+      t = std::make_shared<geometry::MeshDistance>(mesh.vertices, mesh.faces);
+    }
+    OffsetError e = offset_error(layer.gaussians, surface, *t);
+    if (is_garment(layer.label)) {
+      heights.push_back(e.heights_mm);
+      truths.push_back(e.truth_mm);
+      garment_gaussians += e.gaussians;
+    }
+    r.layers[layer.name].offset = std::move(e);
+  }
+  if (!heights.empty())
+    r.garment_offset = summarise_offsets(at::cat(heights), at::cat(truths), garment_gaussians);
+}
+
+// Per-face label mIoU of the avatar's stage-1 and stage-2 labels against the true outermost
+// label of each coarse body face (gt/face_labels.npy), through the anchor faces' parents.
+void add_face_label_scores(const avatar::LayeredAvatar& avatar, const model::BodyRig& rig,
+                           const fs::path& data, EvalResult& r) {
+  const fs::path path = data / "gt" / "face_labels.npy";
+  const auto& labels = avatar.face_labels;
+  if (!fs::exists(path) || !labels.stage1.defined() || !labels.stage2.defined()) return;
+  const at::Tensor coarse = io::read_npy(path).to(at::kLong);
+  require(coarse.dim() == 1 && coarse.size(0) == rig.coarse.num_faces(), path.string(),
+          "expected one label per body face (" + std::to_string(rig.coarse.num_faces()) + ")");
+  const at::Tensor truth = coarse.index_select(0, rig.fine_to_coarse);
+  auto score = [&](const at::Tensor& predicted) -> std::optional<double> {
+    if (predicted.numel() != truth.numel()) return std::nullopt;
+    Confusion c(kNumLabels);
+    c.add(predicted.view({1, -1}).clamp(0, kNumLabels - 1), truth.view({1, -1}));
+    return c.miou();
+  };
+  r.face_miou_stage1 = score(labels.stage1);
+  r.face_miou_stage2 = score(labels.stage2);
+}
+
+constexpr double kHistogramRangeMm = 30;
+constexpr int kHistogramBins = 60;
+
+// Means of each layer's Gaussians for the Chamfer distance: a skin layer's Gaussians on faces
+// that another layer covers are the hidden body under the garments (the authors' "body
+// Gaussians", excluded from their Chamfer distance) and are left out.
+std::vector<at::Tensor> chamfer_means(const avatar::LayeredAvatar& a,
+                                      const model::AnchorSurface& s) {
+  auto covered = at::zeros({s.faces.size(0)}, at::kBool);
+  for (const auto& l : a.layers) {
+    if (l.label != kSkin && l.gaussians.size() > 0)
+      covered.index_fill_(0, l.gaussians.face_id, true);
+  }
+  std::vector<at::Tensor> out;
+  for (const auto& l : a.layers) {
+    const auto m = model::means(l.gaussians, s);
+    out.push_back(
+        l.label == kSkin
+            ? m.index_select(0, (~covered.index_select(0, l.gaussians.face_id)).nonzero().view(-1))
+            : m);
+  }
+  return out;
 }
 
 }  // namespace
@@ -101,8 +170,9 @@ EvalResult evaluate(const avatar::LayeredAvatar& avatar, const fs::path& data,
   r.macc = confusion.macc();
   r.mf1 = confusion.mf1();
 
-  const at::Tensor means = all_means(avatar, posed.surface);
-  if (const auto gt = gt_points(data, "full")) r.chamfer = chamfer(*gt, means);
+  const std::vector<at::Tensor> seen_means = chamfer_means(avatar, posed.surface);
+  if (const auto gt = gt_points(data, "full")) r.chamfer = chamfer(*gt, at::cat(seen_means));
+  const at::Tensor means = avatar::avatar_splats(avatar, posed.surface).geometry.means;
   const at::Tensor coarse_faces = rig.coarse.faces();
   r.penetration_paper = penetration_paper(means, posed.coarse_vertices, coarse_faces);
   r.penetration_exact = penetration_exact(means, posed.coarse_vertices, coarse_faces);
@@ -114,13 +184,39 @@ EvalResult evaluate(const avatar::LayeredAvatar& avatar, const fs::path& data,
     m.gaussians = layer.gaussians.size();
     m.order_violation_percent = order[i].height_violation_percent;
     if (const auto gt = gt_points(data, label_name(layer.label))) {
-      m.chamfer = chamfer(*gt, model::means(layer.gaussians, posed.surface));
+      if (seen_means[i].size(0) > 0) m.chamfer = chamfer(*gt, seen_means[i]);
     }
+  }
+  add_offset_errors(avatar, posed.surface, data, r);
+  add_face_label_scores(avatar, rig, data, r);
+  if (!o.offset_histogram_png.empty()) {
+    std::vector<HistogramRow> rows;
+    for (const auto& layer : avatar.layers) {
+      const auto& m = r.layers[layer.name];
+      if (!m.offset || m.offset->measured == 0) continue;
+      rows.push_back({layer.name, label_color(layer.label),
+                      histogram(m.offset->errors_mm, kHistogramRangeMm, kHistogramBins)});
+    }
+    if (!rows.empty()) write_histogram_png(o.offset_histogram_png, rows, 10);
   }
   return r;
 }
 
 namespace {
+
+Json offset_json(const std::optional<OffsetError>& e) {
+  if (!e) return Json();
+  return {{"gaussians", e->gaussians},
+          {"measured", e->measured},
+          {"median_abs_mm", e->median_abs_mm},
+          {"p90_abs_mm", e->p90_abs_mm},
+          {"mean_signed_mm", e->mean_signed_mm},
+          {"median_height_mm", e->median_height_mm},
+          {"median_truth_mm", e->median_truth_mm},
+          {"histogram",
+           {{"range_mm", kHistogramRangeMm},
+            {"counts", histogram(e->errors_mm, kHistogramRangeMm, kHistogramBins)}}}};
+}
 
 Json chamfer_json(const std::optional<ChamferResult>& c) {
   if (!c) return Json();
@@ -141,7 +237,8 @@ Json to_json(const EvalResult& r) {
   for (const auto& [name, m] : r.layers) {
     layers[name] = {{"gaussians", m.gaussians},
                     {"chamfer", chamfer_json(m.chamfer)},
-                    {"order_violation_percent", m.order_violation_percent}};
+                    {"order_violation_percent", m.order_violation_percent},
+                    {"offset_error", offset_json(m.offset)}};
   }
   return {{"test_views", r.test_views},
           {"psnr", r.psnr},
@@ -153,6 +250,10 @@ Json to_json(const EvalResult& r) {
           {"miou", r.miou},
           {"macc", r.macc},
           {"mf1", r.mf1},
+          {"garment_offset_error", offset_json(r.garment_offset)},
+          {"face_label_miou",
+           {{"stage1", r.face_miou_stage1 ? Json(*r.face_miou_stage1) : Json()},
+            {"stage2", r.face_miou_stage2 ? Json(*r.face_miou_stage2) : Json()}}},
           {"layers", layers}};
 }
 
@@ -167,12 +268,31 @@ std::string to_markdown(const EvalResult& r) {
       << fmt(r.penetration_paper.rate_percent, 2) << " | " << fmt(r.penetration_paper.depth_mm, 2)
       << " | " << fmt(r.penetration_exact.rate_percent, 2) << " | " << fmt(r.miou, 4) << " | "
       << fmt(r.macc, 4) << " | " << fmt(r.mf1, 4) << " |\n\n"
-      << "| layer | Gaussians | CD (mm) ↓ | below a lower layer (%) ↓ |\n| --- | ---: | ---: | "
-         "---: |\n";
+      << "| layer | Gaussians | CD (mm) ↓ | below a lower layer (%) ↓ | offset error median / p90 "
+         "(mm) ↓ | height / true height, median (mm) |\n| --- | ---: | ---: | ---: | ---: | ---: "
+         "|\n";
   for (const auto& [name, m] : r.layers) {
     out << "| " << name << " | " << m.gaussians << " | "
         << (m.chamfer ? fmt(m.chamfer->mean_mm, 2) : std::string("n/a")) << " | "
-        << fmt(m.order_violation_percent, 2) << " |\n";
+        << fmt(m.order_violation_percent, 2) << " | "
+        << (m.offset && m.offset->measured > 0
+                ? fmt(m.offset->median_abs_mm, 2) + " / " + fmt(m.offset->p90_abs_mm, 2)
+                : std::string("n/a"))
+        << " | "
+        << (m.offset && m.offset->measured > 0
+                ? fmt(m.offset->median_height_mm, 1) + " / " + fmt(m.offset->median_truth_mm, 1)
+                : std::string("n/a"))
+        << " |\n";
+  }
+  if (r.garment_offset && r.garment_offset->measured > 0) {
+    out << "\nGarment offset error (all garment Gaussians): median "
+        << fmt(r.garment_offset->median_abs_mm, 2) << " mm, 90th percentile "
+        << fmt(r.garment_offset->p90_abs_mm, 2) << " mm, mean signed "
+        << fmt(r.garment_offset->mean_signed_mm, 2) << " mm.\n";
+  }
+  if (r.face_miou_stage1 && r.face_miou_stage2) {
+    out << "\nPer-face label mIoU: " << fmt(*r.face_miou_stage1, 4) << " after stage 1, "
+        << fmt(*r.face_miou_stage2, 4) << " after stage 2.\n";
   }
   return out.str();
 }

@@ -10,6 +10,7 @@
 #include "dama/avatar/layered_avatar.h"
 #include "dama/core/json.h"
 #include "dama/eval/metrics.h"
+#include "dama/eval/offset_error.h"
 
 namespace dama::eval {
 
@@ -17,11 +18,13 @@ struct EvalOptions {
   std::string lpips_model;  // TorchScript LPIPS module: forward(a, b) with (1,3,H,W) in [−1,1]
   std::string body_model_path;  // overrides the avatar's SMPL-X path when set
   std::string renders_dir;      // when set: <view>_rgb.png and <view>_labels.png per test view
+  std::string offset_histogram_png;  // when set and gt/ has layer meshes: offset-error histograms
 };
 
 struct LayerMetrics {
   std::optional<ChamferResult> chamfer;  // vs gt/samples_<label>.ply when present
   double order_violation_percent = 0;    // Gaussians below a lower layer's on the same face
+  std::optional<OffsetError> offset;     // vs gt/<label>.ply when present
   std::int64_t gaussians = 0;
 };
 
@@ -33,6 +36,9 @@ struct EvalResult {
   PenetrationResult penetration_paper, penetration_exact;
   double miou = 0, macc = 0, mf1 = 0;
   std::map<std::string, LayerMetrics> layers;  // by layer name
+  std::optional<OffsetError> garment_offset;   // shoes, upper, lower, outer layers together
+  // The avatar's anchor-face labels after stages 1 and 2 vs gt/face_labels.npy (mIoU, 1..6).
+  std::optional<double> face_miou_stage1, face_miou_stage2;
 };
 
 // Renders the avatar in its own body pose from every test view of the dataset at the data's

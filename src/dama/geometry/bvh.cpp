@@ -1,6 +1,8 @@
 #include "dama/geometry/bvh.h"
 
 #include <algorithm>
+#include <cmath>
+#include <limits>
 #include <numeric>
 #include <utility>
 
@@ -178,6 +180,74 @@ TriangleBvh::Hit TriangleBvh::closest(Vec3 p) const {
     } else {
       if (dl < best.distance_sq) stack[top++] = n.left;
       if (dr < best.distance_sq) stack[top++] = n.right;
+    }
+  }
+  return best;
+}
+
+double ray_triangle(Vec3 origin, Vec3 direction, Vec3 a, Vec3 b, Vec3 c,
+                    std::array<double, 3>* bary) {
+  const Vec3 e1 = b - a, e2 = c - a;
+  const Vec3 p = cross(direction, e2);
+  const double det = dot(e1, p);
+  if (std::abs(det) < 1e-300) return -1;
+  const double inv = 1.0 / det;
+  const Vec3 s = origin - a;
+  const double u = dot(s, p) * inv;
+  if (u < 0 || u > 1) return -1;
+  const Vec3 q = cross(s, e1);
+  const double v = dot(direction, q) * inv;
+  if (v < 0 || u + v > 1) return -1;
+  if (bary) *bary = {1 - u - v, u, v};
+  return dot(e2, q) * inv;
+}
+
+namespace {
+
+// Entry parameter of the ray into `box` (slab test) when it enters before t_max, else +inf.
+double ray_box_entry(const Box3& box, Vec3 origin, Vec3 inv_dir, double t_max) {
+  double t0 = 0, t1 = t_max;
+  const double o[3] = {origin.x, origin.y, origin.z}, d[3] = {inv_dir.x, inv_dir.y, inv_dir.z};
+  const double lo[3] = {box.lo.x, box.lo.y, box.lo.z}, hi[3] = {box.hi.x, box.hi.y, box.hi.z};
+  for (int k = 0; k < 3; ++k) {
+    double ta = (lo[k] - o[k]) * d[k], tb = (hi[k] - o[k]) * d[k];
+    if (ta > tb) std::swap(ta, tb);
+    t0 = std::max(t0, ta);
+    t1 = std::min(t1, tb);
+    if (t0 > t1) return std::numeric_limits<double>::infinity();
+  }
+  return t0;
+}
+
+}  // namespace
+
+TriangleBvh::Hit TriangleBvh::first_hit(Vec3 origin, Vec3 direction, double t_max) const {
+  Hit best;
+  if (nodes_.empty()) return best;
+  const Vec3 inv{1.0 / direction.x, 1.0 / direction.y, 1.0 / direction.z};
+  double best_t = t_max;
+  int32_t stack[128];
+  int top = 0;
+  stack[top++] = 0;
+  while (top > 0) {
+    const Node& n = nodes_[stack[--top]];
+    if (ray_box_entry(n.box, origin, inv, best_t) > best_t) continue;
+    if (n.count == 0) {
+      stack[top++] = n.left;
+      stack[top++] = n.right;
+      continue;
+    }
+    for (int32_t i = n.start; i < n.start + n.count; ++i) {
+      const auto& f = faces_[order_[i]];
+      std::array<double, 3> bary{};
+      const double t =
+          ray_triangle(origin, direction, vertices_[f[0]], vertices_[f[1]], vertices_[f[2]], &bary);
+      if (t > 0 && t <= best_t) {
+        best_t = t;
+        best.face = order_[i];
+        best.distance_sq = t * t;
+        best.where = {origin + t * direction, bary, 0};
+      }
     }
   }
   return best;

@@ -27,6 +27,11 @@ struct TrianglePoint {
 };
 TrianglePoint closest_point_on_triangle(Vec3 p, Vec3 a, Vec3 b, Vec3 c);
 
+// Ray parameter t of the intersection of origin + t·direction with triangle (a, b, c), either
+// side, with its barycentrics in `bary`; a negative value when they do not meet.
+double ray_triangle(Vec3 origin, Vec3 direction, Vec3 a, Vec3 b, Vec3 c,
+                    std::array<double, 3>* bary = nullptr);
+
 class TriangleBvh {
  public:
   TriangleBvh() = default;
@@ -39,6 +44,9 @@ class TriangleBvh {
   };
   // Nearest triangle to p (ties: any of them).
   Hit closest(Vec3 p) const;
+  // First triangle that the ray origin + t·direction meets for t in (0, t_max], either side
+  // (Möller–Trumbore); Hit::distance_sq holds t², face −1 when none.
+  Hit first_hit(Vec3 origin, Vec3 direction, double t_max) const;
   // Calls visit(face) for every triangle whose bounding box overlaps `box`.
   template <class Visit>
   void for_each_overlap(const Box3& box, Visit&& visit) const;

@@ -127,4 +127,21 @@ at::Tensor MeshDistance::signed_distance(const at::Tensor& queries) const {
   return out.to(output_type(queries));
 }
 
+at::Tensor MeshDistance::ray_hits(const at::Tensor& origins, const at::Tensor& directions,
+                                  double t_max) const {
+  const at::Tensor o = as_double_points(origins), d = as_double_points(directions);
+  const int64_t Q = o.size(0);
+  at::Tensor out = at::empty({Q}, at::kDouble);
+  const double *op = o.data_ptr<double>(), *dp = d.data_ptr<double>();
+  double* tp = out.data_ptr<double>();
+  at::parallel_for(0, Q, 256, [&](int64_t begin, int64_t end) {
+    for (int64_t i = begin; i < end; ++i) {
+      const auto hit = impl_->bvh.first_hit({op[3 * i], op[3 * i + 1], op[3 * i + 2]},
+                                            {dp[3 * i], dp[3 * i + 1], dp[3 * i + 2]}, t_max);
+      tp[i] = hit.face < 0 ? std::nan("") : std::sqrt(hit.distance_sq);
+    }
+  });
+  return out.to(output_type(origins));
+}
+
 }  // namespace dama::geometry

@@ -3,6 +3,7 @@
 #include <ATen/ATen.h>
 
 #include <algorithm>
+#include <cmath>
 
 #include "dama/core/error.h"
 #include "dama/geometry/rotation.h"
@@ -154,6 +155,27 @@ AnchoredGaussians init_on_faces(const at::Tensor& face_ids, const AnchorSurface&
   g.opacity_logit = at::full({n}, std::log(o.opacity / (1 - o.opacity)), opts);
   g.features = at::full({n, o.feature_channels}, o.feature_value, opts);
   return o.mean_param == MeanParam::kPositive ? g : convert_mean_param(g, s, o.mean_param);
+}
+
+void set_offsets(AnchoredGaussians& g, const AnchorSurface& s, const at::Tensor& heights) {
+  at::NoGradGuard no_grad;
+  const auto h = heights.to(at::kFloat);
+  switch (g.mean_param) {
+    case MeanParam::kPositive: {
+      const auto free = (h - s.delta_min.index_select(0, g.face_id) - base_offset(g))
+                            .clamp_min(static_cast<float>(std::log1p(std::exp(-10.0))));
+      g.offset_raw = at::log(at::expm1(free));  // softplus⁻¹
+      return;
+    }
+    case MeanParam::kSigned:
+      g.offset_raw = h - base_offset(g);
+      return;
+    case MeanParam::kFree: {
+      const auto lift = (h - offsets(g, s)).unsqueeze(1);
+      g.local_xyz = g.local_xyz + lift * at::tensor({0.f, 0.f, 1.f}).view({1, 3});
+      return;
+    }
+  }
 }
 
 AnchoredGaussians convert_mean_param(const AnchoredGaussians& g, const AnchorSurface& s,

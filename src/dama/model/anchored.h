@@ -88,6 +88,11 @@ AnchoredGaussians init_on_faces(const at::Tensor& face_ids, const AnchorSurface&
 // centroid for copies = 1): (copies,3) float32.
 at::Tensor copy_barycentrics(int copies);
 
+// Moves each Gaussian along its normal so that offsets(g, surface) = heights (N) where the
+// parameterisation can reach it (positive: at least δ_min + offset_base + softplus(−10)).
+// Barycentrics, rotations and the rest are kept. In place.
+void set_offsets(AnchoredGaussians& g, const AnchorSurface& surface, const at::Tensor& heights);
+
 // Re-expresses the Gaussians in another parameterisation with the same world means
 // (free: local_xyz from the current means; signed: δ = current offset). Not for free → anchored.
 AnchoredGaussians convert_mean_param(const AnchoredGaussians& g, const AnchorSurface& surface,

@@ -28,6 +28,7 @@ PosedRig surface_from_vertices(const BodyRig& rig, const at::Tensor& fine_vertic
   out.surface.face_centres = frames.centres;
   out.face_half_extents = frames.scales;
   out.coarse_vertices = coarse_vertices;
+  out.coarse_faces = rig.coarse.faces();
   out.surface.delta_min =
       min_offsets(rig.offset_topology, fine_vertices.detach(), out.surface.vertex_normals.detach(),
                   coarse_vertices.detach());

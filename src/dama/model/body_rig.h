@@ -22,6 +22,7 @@ BodyRig make_body_rig(const body::BodyModel& model, int subdivide);
 struct PosedRig {
   AnchorSurface surface;         // fine mesh, posed, with δ_min
   at::Tensor coarse_vertices;    // (Vc,3) float32 posed coarse body (= the first Vc fine vertices)
+  at::Tensor coarse_faces;       // (Fc,3) int64 its faces (the penetration metrics' mesh)
   at::Tensor face_half_extents;  // (Ff,2) body-Gaussian scales covering each fine face
   at::Tensor joint_transforms;   // (J,4,4)
 };

@@ -47,6 +47,17 @@ struct Stage3Config {  // per-layer geometry + appearance, then joint refinement
   double lr_scale = 0.005;
   double lr_rotation = 0.001;
   double lr_opacity = 0.05;
+  // The recipe (each a switch for the ablation; REFERENCE.md §G for the authors' choices).
+  bool decay_position = false;  // decay the position rates to 1e-3 within each step (authors: no)
+  bool init_offsets_from_hull = true;  // garments and hair start at the training masks' visual hull
+  double hull_fraction = 1.0;          // … at this fraction of the hull height
+  double hull_max_height = 0.08;       // m, longest normal ray examined
+  bool init_color_from_images = true;  // colours start at the label's mean training colour
+  bool skin_under_garments = true;     // a skin Gaussian on every face, drawn under the garments
+  bool distance_on_surface = true;     // L_d on the anchor point Σ b v (not the lifted mean)
+  bool hair_priors = false;            // L_d and L_r for hair too (authors: no)
+  bool joint_rotations = true;         // the joint step also optimises rotations (authors: yes)
+  bool optimise_opacity = true;  // per-layer opacities (authors: fixed 0.999); soft silhouettes
 };
 
 struct ReconConfig {

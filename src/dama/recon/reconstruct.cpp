@@ -80,29 +80,6 @@ void write_outputs(const avatar::LayeredAvatar& avatar, const StageContext& ctx,
   }
 }
 
-// Anchor-face labels (F) vs the ground-truth labels of the coarse body faces, when the data has
-// them (gt/face_labels.npy, as `dama synth` writes): mIoU over labels 1..6, NaN without them.
-class FaceLabelTruth {
- public:
-  FaceLabelTruth(const fs::path& data, const model::BodyRig& rig) {
-    const fs::path path = data / "gt" / "face_labels.npy";
-    if (!fs::exists(path)) return;
-    const at::Tensor coarse = io::read_npy(path).to(at::kLong);
-    require(coarse.dim() == 1 && coarse.size(0) == rig.coarse.num_faces(), path.string(),
-            "expected one label per body face (" + std::to_string(rig.coarse.num_faces()) + ")");
-    truth_ = coarse.index_select(0, rig.fine_to_coarse);
-  }
-  double miou(const at::Tensor& face_labels) const {
-    if (!truth_.defined()) return std::numeric_limits<double>::quiet_NaN();
-    eval::Confusion c(kNumLabels);
-    c.add(face_labels.view({1, -1}), truth_.view({1, -1}));
-    return c.miou();
-  }
-
- private:
-  at::Tensor truth_;  // (F) int64 per anchor face
-};
-
 // Training-view mIoU of the lifted face labels: each face's label drawn by its stage-1 Gaussian,
 // argmax where the coverage exceeds 0.5, against the training masks; over every pixel, and over
 // the pixels that are foreground in both (label agreement where the body is seen, free of the
@@ -132,25 +109,22 @@ std::pair<double, double> train_view_label_miou(const StageContext& ctx,
 
 // Stages 1–3 of DAMA, with the label-lifting diagnostics in `summary`.
 avatar::LayeredAvatar run_stages(const StageContext& ctx, const ReconstructOptions& o,
-                                 const model::BodyRig& rig, ReconstructSummary& summary) {
+                                 ReconstructSummary& summary, avatar::FaceLabels& face_labels) {
   LiftedLabels lifted;
   {
     StageTimer t(summary.stage_seconds["stage1"]);
     lifted = lift_labels(ctx, o.config.stage1, o.config.mean_param);
   }
-  const FaceLabelTruth truth(o.data, rig);
   std::tie(summary.stage1_train_view_miou, summary.stage1_train_view_miou_on_body) =
       train_view_label_miou(ctx, lifted);
-  summary.stage1_face_miou = truth.miou(lifted.face_labels);
   log_info("stage 1: label mIoU on the training views ", summary.stage1_train_view_miou, " (",
-           summary.stage1_train_view_miou_on_body,
-           " where both are foreground), per face vs ground truth ", summary.stage1_face_miou);
+           summary.stage1_train_view_miou_on_body, " where both are foreground)");
+  face_labels.stage1 = lifted.face_labels.clone();
   {
     StageTimer t(summary.stage_seconds["stage2"]);
     summary.stage2_relabelled_faces = refine_face_labels(ctx, o.config.stage2, lifted);
   }
-  summary.stage2_face_miou = truth.miou(lifted.face_labels);
-  log_info("stage 2: face-label mIoU vs ground truth ", summary.stage2_face_miou);
+  face_labels.stage2 = lifted.face_labels.clone();
   StageTimer t(summary.stage_seconds["stage3"]);
   return fit_layers(ctx, o.config.stage3, lifted);
 }
@@ -186,7 +160,9 @@ ReconstructSummary reconstruct(const ReconstructOptions& o) {
   } else {
     require(o.config.method == "dama", "method",
             "unknown method '" + o.config.method + "' (dama, 2dgs)");
-    avatar = run_stages(ctx, o, rig, summary);
+    avatar::FaceLabels face_labels;
+    avatar = run_stages(ctx, o, summary, face_labels);
+    avatar.face_labels = face_labels;
   }
   avatar.body = ref;
   avatar.config = config_to_json(o.config);
@@ -200,8 +176,6 @@ ReconstructSummary reconstruct(const ReconstructOptions& o) {
             {"stage1_train_view_miou", json_number_or_null(summary.stage1_train_view_miou)},
             {"stage1_train_view_miou_on_body",
              json_number_or_null(summary.stage1_train_view_miou_on_body)},
-            {"stage1_face_miou", json_number_or_null(summary.stage1_face_miou)},
-            {"stage2_face_miou", json_number_or_null(summary.stage2_face_miou)},
             {"stage2_relabelled_faces", summary.stage2_relabelled_faces},
             {"gaussians", summary.gaussians}};
   write_json(o.out / "summary.json", j);

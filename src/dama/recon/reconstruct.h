@@ -22,16 +22,13 @@ struct ReconstructSummary {
       stage_seconds;                          // stage1, stage2, stage3 (or baseline_2dgs), outputs
   double stage1_train_view_miou = 0;          // lifted labels rendered vs the training masks
   double stage1_train_view_miou_on_body = 0;  // the same where both are foreground
-  // Per-face labels vs the data's gt/face_labels.npy (when present; NaN otherwise): mIoU over
-  // labels 1..6 after stage 1 and after stage 2.
-  double stage1_face_miou = std::numeric_limits<double>::quiet_NaN();
-  double stage2_face_miou = std::numeric_limits<double>::quiet_NaN();
   std::int64_t stage2_relabelled_faces = 0;
   std::int64_t gaussians = 0;
 };
 
 // Writes into options.out: avatar.json, layers/, body.npz, config.json, export/{posed,canonical}/,
-// renders/ (test views per layer and composite), summary.json, checkpoints/.
+// labels/ (anchor-face labels after stages 1 and 2), renders/ (test views per layer and
+// composite), summary.json, checkpoints/. Never reads the data's gt/.
 ReconstructSummary reconstruct(const ReconstructOptions& options);
 
 }  // namespace dama::recon

@@ -7,18 +7,18 @@
 #include "dama/core/labels.h"
 #include "dama/core/log.h"
 #include "dama/core/progress.h"
+#include "dama/geometry/knn.h"
+#include "dama/geometry/mesh_distance.h"
 #include "dama/geometry/rotation.h"
 #include "dama/losses/anchored_losses.h"
 #include "dama/losses/regularisers.h"
+#include "dama/model/clearance.h"
 #include "dama/recon/stage_common.h"
 #include "dama/recon/stages.h"
+#include "dama/recon/visual_hull.h"
 
 namespace dama::recon {
 namespace {
-
-bool is_garment(int label) {
-  return label == kShoes || label == kUpper || label == kLower || label == kOuter;
-}
 
 model::AnchoredGaussians select(const model::AnchoredGaussians& g, const at::Tensor& idx) {
   model::AnchoredGaussians out;
@@ -35,6 +35,24 @@ model::AnchoredGaussians select(const model::AnchoredGaussians& g, const at::Ten
   out.log_scale = pick(g.log_scale);
   out.opacity_logit = pick(g.opacity_logit);
   out.features = pick(g.features);
+  return out;
+}
+
+model::AnchoredGaussians concat(const model::AnchoredGaussians& a,
+                                const model::AnchoredGaussians& b) {
+  model::AnchoredGaussians out = a;
+  auto cat = [](const at::Tensor& x, const at::Tensor& y) {
+    return x.defined() && y.defined() ? at::cat({x.detach(), y.detach()}) : at::Tensor();
+  };
+  out.face_id = cat(a.face_id, b.face_id);
+  out.bary_logits = cat(a.bary_logits, b.bary_logits);
+  out.offset_raw = cat(a.offset_raw, b.offset_raw);
+  out.offset_base = cat(a.offset_base, b.offset_base);
+  out.local_xyz = cat(a.local_xyz, b.local_xyz);
+  out.rot_rel = cat(a.rot_rel, b.rot_rel);
+  out.log_scale = cat(a.log_scale, b.log_scale);
+  out.opacity_logit = cat(a.opacity_logit, b.opacity_logit);
+  out.features = cat(a.features, b.features);
   return out;
 }
 
@@ -64,6 +82,71 @@ model::AnchoredGaussians seed_layer(const LiftedLabels& lifted, const model::Anc
   return g;
 }
 
+// The skin under the other layers: one body surfel on each of `faces`, lying on the body at its
+// smallest offset, in the mean parameterisation of `like`. Colours are set after the skin fit.
+model::AnchoredGaussians seed_skin_under(const StageContext& ctx, const at::Tensor& faces,
+                                         model::MeanParam mean_param) {
+  model::InitOptions init;
+  init.mean_param = mean_param;
+  init.feature_value = 0.5f;
+  return model::init_on_faces(faces, ctx.posed.surface, ctx.posed.face_half_extents, init);
+}
+
+// Mean training colour of each label's pixels: (kNumLabels,3), grey where a label is unseen.
+at::Tensor label_mean_colors(const TrainingData& data) {
+  auto sum = at::zeros({kNumLabels, 3}, at::kDouble);
+  auto count = at::zeros({kNumLabels}, at::kDouble);
+  for (const auto& v : data.train) {
+    const auto m = v.mask.view({-1});
+    sum.index_add_(0, m, v.rgb.reshape({-1, 3}).to(at::kDouble));
+    count.index_add_(0, m, at::ones({m.numel()}, at::kDouble));
+  }
+  const auto mean = sum / count.clamp_min(1).unsqueeze(1);
+  return at::where((count > 0).unsqueeze(1), mean, at::full_like(mean, 0.5)).to(at::kFloat);
+}
+
+// Colours of the unseen skin: the mean of the 8 nearest fitted skin Gaussians (by posed face
+// centre); the label's mean training colour when no skin was fitted.
+void fill_skin_colors(const StageContext& ctx, const model::AnchoredGaussians& seen,
+                      model::AnchoredGaussians& under, const at::Tensor& mean_skin) {
+  at::NoGradGuard no_grad;
+  const auto& centres = ctx.posed.surface.face_centres;
+  if (seen.size() == 0) {
+    under.features = mean_skin.view({1, 3}).expand({under.size(), 3}).clone();
+    return;
+  }
+  const geometry::PointIndex index(centres.index_select(0, seen.face_id));
+  const int k = static_cast<int>(std::min<std::int64_t>(8, seen.size()));
+  const auto nearest = index.knn(centres.index_select(0, under.face_id), k).first;  // (M,k)
+  under.features =
+      seen.features.detach().index_select(0, nearest.view(-1)).view({under.size(), k, 3}).mean(1);
+}
+
+// Starts the garment and hair layers at the visual hull of the training masks along their
+// anchor normals (one ray per face, from its centroid).
+void start_at_hull(const StageContext& ctx, const Stage3Config& cfg,
+                   std::vector<model::AnchoredGaussians*> layers) {
+  const auto& s = ctx.posed.surface;
+  std::vector<at::Tensor> face_lists;
+  for (const auto* g : layers) face_lists.push_back(std::get<0>(at::_unique(g->face_id)));
+  if (face_lists.empty()) return;
+  const auto faces = std::get<0>(at::_unique(at::cat(face_lists)));
+  model::AnchoredGaussians centroids;
+  centroids.face_id = faces;
+  centroids.bary_logits = at::zeros({faces.size(0), 3});
+  const auto origins = model::surface_points(centroids, s);
+  const auto normals = model::interpolated_normals(centroids, s);
+  const geometry::MeshDistance body(s.vertices, s.faces);
+  HullRayOptions ho;
+  ho.max_height = cfg.hull_max_height;
+  const auto h = hull_heights(ctx.data->train, origins, normals, body, ho) * cfg.hull_fraction;
+  auto per_face = at::zeros({s.faces.size(0)});
+  per_face.index_put_({faces}, h);
+  log_info("stage 3: visual-hull start heights, median ", h.median().item<double>() * 1000,
+           " mm over ", faces.size(0), " faces");
+  for (auto* g : layers) model::set_offsets(*g, s, per_face.index_select(0, g->face_id));
+}
+
 struct LayerState {
   int label;
   model::AnchoredGaussians g;
@@ -75,10 +158,11 @@ void fit_one_layer(const StageContext& ctx, const Stage3Config& cfg, LayerState&
   const auto& surface = ctx.posed.surface;
   const std::string stage = "stage3_" + label_name(layer.label);
   const double pos_lr = cfg.lr_position * ctx.data->rig_radius;
-  std::vector<ParamGroup> groups = position_groups(g, pos_lr, "");
+  std::vector<ParamGroup> groups = position_groups(g, pos_lr, "", cfg.decay_position);
   groups.push_back({"rot_rel", &g.rot_rel, cfg.lr_rotation});
   groups.push_back({"log_scale", &g.log_scale, cfg.lr_scale});
   groups.push_back({"color", &g.features, cfg.lr_color});
+  if (cfg.optimise_opacity) groups.push_back({"opacity", &g.opacity_logit, cfg.lr_opacity});
   if (ctx.checkpoints->restore_finished(stage, named_tensors(groups))) return;
 
   std::vector<model::GaussianGeometry> other_geometry;
@@ -87,6 +171,7 @@ void fit_one_layer(const StageContext& ctx, const Stage3Config& cfg, LayerState&
     other_geometry.push_back(model::to_world(*o, surface));
     other_count += o->size();
   }
+  const bool priors = layer.label != kHair || cfg.hair_priors;
   const auto canonical_centres = ctx.canonical.surface.face_centres.index_select(0, g.face_id);
   StageOptimizer opt(groups, cfg.iterations_per_layer);
   const int start = ctx.checkpoints->restore(stage, opt);
@@ -110,12 +195,14 @@ void fit_one_layer(const StageContext& ctx, const Stage3Config& cfg, LayerState&
     const auto l_s = is_garment(layer.label)
                          ? cfg.lambda_thin * losses::thin_scale(g.log_scale, cfg.thin_scale)
                          : cfg.lambda_aniso * losses::anisotropy_loss(at::exp(g.log_scale), 1.0);
-    const auto l_d =
-        losses::canonical_distance(model::means(g, ctx.canonical.surface), canonical_centres);
-    const auto l_r = losses::rotation_prior(g.rot_rel);
-    const auto loss = cfg.lambda_color * l_c + cfg.lambda_mask * l_m + l_s +
-                      cfg.lambda_normal * depth_normal_loss(r, view.camera) +
-                      cfg.lambda_distance * l_d + cfg.lambda_rotation * l_r;
+    auto loss = cfg.lambda_color * l_c + cfg.lambda_mask * l_m + l_s +
+                cfg.lambda_normal * depth_normal_loss(r, view.camera);
+    if (priors) {
+      const auto anchor = cfg.distance_on_surface ? model::surface_points(g, ctx.canonical.surface)
+                                                  : model::means(g, ctx.canonical.surface);
+      loss = loss + cfg.lambda_distance * losses::canonical_distance(anchor, canonical_centres) +
+             cfg.lambda_rotation * losses::rotation_prior(g.rot_rel);
+    }
     opt.zero_grad();
     loss.backward();
     opt.step(it);
@@ -130,27 +217,33 @@ void fit_one_layer(const StageContext& ctx, const Stage3Config& cfg, LayerState&
   ctx.checkpoints->save_finished(stage, named_tensors(groups));
 }
 
+// `fixed`: drawn in the composite with their colours, not optimised (the skin under garments).
 void refine_jointly(const StageContext& ctx, const Stage3Config& cfg,
-                    std::vector<LayerState>& layers) {
+                    std::vector<LayerState>& layers, const std::vector<LayerState>& fixed) {
   if (cfg.joint_iterations <= 0) return;
   const auto& surface = ctx.posed.surface;
   const double pos_lr = cfg.lr_position * ctx.data->rig_radius;
   std::vector<ParamGroup> groups;
   for (auto& l : layers) {
     if (!is_garment(l.label)) continue;
-    auto p = position_groups(l.g, pos_lr, label_name(l.label) + "_");
+    const std::string prefix = label_name(l.label) + "_";
+    auto p = position_groups(l.g, pos_lr, prefix, cfg.decay_position);
     groups.insert(groups.end(), p.begin(), p.end());
+    if (cfg.joint_rotations) groups.push_back({prefix + "rot_rel", &l.g.rot_rel, cfg.lr_rotation});
   }
   if (groups.empty()) return;
   if (ctx.checkpoints->restore_finished("stage3_joint", named_tensors(groups))) return;
   StageOptimizer opt(groups, cfg.joint_iterations);
   const int start = ctx.checkpoints->restore("stage3_joint", opt);
   constexpr int kClasses = kNumLabels - 1;
+  std::vector<const LayerState*> drawn;
+  for (const auto& l : layers) drawn.push_back(&l);
+  for (const auto& l : fixed) drawn.push_back(&l);
   std::vector<at::Tensor> features;
-  for (const auto& l : layers) {
+  for (const auto* l : drawn) {
     const auto onehot =
-        at::one_hot(at::full({l.g.size()}, l.label - 1, at::kLong), kClasses).to(at::kFloat);
-    features.push_back(at::cat({l.g.features, onehot}, 1));
+        at::one_hot(at::full({l->g.size()}, l->label - 1, at::kLong), kClasses).to(at::kFloat);
+    features.push_back(at::cat({l->g.features.detach(), onehot}, 1));
   }
   ProgressBar bar("stage 3: joint refinement", cfg.joint_iterations);
   for (int it = start; it < cfg.joint_iterations; ++it) {
@@ -159,7 +252,7 @@ void refine_jointly(const StageContext& ctx, const Stage3Config& cfg,
         ctx.data->train[rng.integer(0, static_cast<std::int64_t>(ctx.data->train.size()) - 1)];
     const auto bg = random_vector(rng, 3);
     std::vector<model::GaussianGeometry> parts;
-    for (const auto& l : layers) parts.push_back(model::to_world(l.g, surface));
+    for (const auto* l : drawn) parts.push_back(model::to_world(l->g, surface));
     render::RasterSettings rs;
     rs.background = at::cat({bg, at::zeros({kClasses})});
     const auto r = render::rasterize(make_splats(parts, features), view.camera, rs);
@@ -179,45 +272,107 @@ void refine_jointly(const StageContext& ctx, const Stage3Config& cfg,
   ctx.checkpoints->save_finished("stage3_joint", named_tensors(groups));
 }
 
+// Stacking bases of the seeded layers as the finished avatar will have them (the skin under
+// the garments is the lowest layer), so that the start heights are measured from them.
+void stack_seeds(const model::AnchorSurface& surface, std::vector<LayerState>& layers,
+                 std::vector<LayerState>& under) {
+  avatar::LayeredAvatar a;
+  for (int label : default_layer_order()) {
+    for (auto* group : {&under, &layers}) {
+      for (auto& l : *group) {
+        if (l.label == label) a.layers.push_back({"", label, l.g});
+      }
+    }
+  }
+  avatar::restack(a, surface);
+  std::size_t i = 0;
+  for (int label : default_layer_order()) {
+    for (auto* group : {&under, &layers}) {
+      for (auto& l : *group) {
+        if (l.label == label) l.g.offset_base = a.layers[i++].gaussians.offset_base;
+      }
+    }
+  }
+}
+
+// Restacks, then lowers the Gaussians that large offsets carried into another body part, until a
+// restack leaves none inside (lowering a layer can lower the base of those above it).
+void keep_clear_of_the_body(const StageContext& ctx, avatar::LayeredAvatar& a) {
+  const auto& p = ctx.posed;
+  for (int round = 0; round < 4; ++round) {
+    avatar::restack(a, p.surface);
+    std::int64_t lowered = 0;
+    for (auto& l : a.layers) {
+      lowered +=
+          model::lower_into_clearance(l.gaussians, p.surface, p.coarse_vertices, p.coarse_faces);
+    }
+    if (lowered == 0) return;
+    log_info("stage 3: lowered ", lowered, " Gaussians that reached into another body part");
+  }
+  avatar::restack(a, p.surface);
+}
+
 }  // namespace
 
 avatar::LayeredAvatar fit_layers(const StageContext& ctx, const Stage3Config& cfg,
                                  const LiftedLabels& lifted) {
   const auto& surface = ctx.posed.surface;
+  const at::Tensor mean_colors = label_mean_colors(*ctx.data);
   std::vector<LayerState> layers;
   for (int label = kSkin; label < kNumLabels; ++label) {
     const auto faces = (lifted.face_labels == label).nonzero().view(-1);
     if (faces.numel() == 0) continue;
     layers.push_back({label, seed_layer(lifted, surface, faces,
                                         is_garment(label) ? cfg.copies_garment : cfg.copies_skin)});
+    auto& g = layers.back().g;
+    if (cfg.init_color_from_images)
+      g.features = mean_colors[label].view({1, 3}).expand({g.size(), 3}).clone();
   }
-  // Layers in ascending label order; those not fitted yet are stood in for by their stage-1
-  // Gaussians.
+  std::vector<LayerState> under;  // at most one: the skin under every other layer
+  if (cfg.skin_under_garments) {
+    const auto faces = (lifted.face_labels != kSkin).nonzero().view(-1);
+    if (faces.numel() > 0)
+      under.push_back({kSkin, seed_skin_under(ctx, faces, lifted.gaussians.mean_param)});
+  }
+  stack_seeds(surface, layers, under);
+  if (cfg.init_offsets_from_hull) {
+    std::vector<model::AnchoredGaussians*> lifted_layers;
+    for (auto& l : layers) {
+      if (l.label != kSkin) lifted_layers.push_back(&l.g);
+    }
+    start_at_hull(ctx, cfg, lifted_layers);
+  }
+  // Layers in ascending label order, the others drawn as occluders where they start or ended.
+  bool skin_fitted = false;
   for (std::size_t i = 0; i < layers.size(); ++i) {
     std::vector<const model::AnchoredGaussians*> others;
-    std::vector<model::AnchoredGaussians> stand_ins;
-    stand_ins.reserve(layers.size());
     for (std::size_t j = 0; j < layers.size(); ++j) {
-      if (j == i) continue;
-      if (j < i) {
-        others.push_back(&layers[j].g);
-      } else {
-        stand_ins.push_back(
-            select(lifted.gaussians, (lifted.face_labels == layers[j].label).nonzero().view(-1)));
-        others.push_back(&stand_ins.back());
-      }
+      if (j != i) others.push_back(&layers[j].g);
     }
+    for (const auto& u : under) others.push_back(&u.g);
     fit_one_layer(ctx, cfg, layers[i], others);
+    if (layers[i].label == kSkin) {
+      for (auto& u : under) fill_skin_colors(ctx, layers[i].g, u.g, mean_colors[kSkin]);
+      skin_fitted = true;
+    }
   }
-  refine_jointly(ctx, cfg, layers);
+  if (!skin_fitted) {
+    for (auto& u : under)
+      fill_skin_colors(ctx, model::AnchoredGaussians{}, u.g, mean_colors[kSkin]);
+  }
+  refine_jointly(ctx, cfg, layers, under);
 
   avatar::LayeredAvatar out;
   for (int label : default_layer_order()) {
     for (auto& l : layers) {
-      if (l.label == label) out.layers.push_back({label_name(label), label, std::move(l.g)});
+      if (l.label != label) continue;
+      if (label == kSkin && !under.empty()) l.g = concat(l.g, under.front().g);
+      out.layers.push_back({label_name(label), label, std::move(l.g)});
     }
+    if (label == kSkin && !under.empty() && out.find("skin") < 0)
+      out.layers.push_back({"skin", kSkin, std::move(under.front().g)});
   }
-  avatar::restack(out, surface);
+  keep_clear_of_the_body(ctx, out);
   return out;
 }
 

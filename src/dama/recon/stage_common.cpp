@@ -29,11 +29,11 @@ at::Tensor depth_normal_loss(const render::RenderResult& render, const geometry:
 }
 
 std::vector<ParamGroup> position_groups(model::AnchoredGaussians& g, double lr,
-                                        const std::string& prefix) {
+                                        const std::string& prefix, bool decay) {
   if (g.mean_param == model::MeanParam::kFree)
-    return {{prefix + "local_xyz", &g.local_xyz, 0.1 * lr, true}};
-  return {{prefix + "bary_logits", &g.bary_logits, lr, true},
-          {prefix + "offset_raw", &g.offset_raw, lr, true}};
+    return {{prefix + "local_xyz", &g.local_xyz, 0.1 * lr, decay}};
+  return {{prefix + "bary_logits", &g.bary_logits, lr, decay},
+          {prefix + "offset_raw", &g.offset_raw, lr, decay}};
 }
 
 std::vector<std::pair<std::string, at::Tensor*>> named_tensors(

@@ -28,8 +28,9 @@ at::Tensor depth_normal_loss(const render::RenderResult& render, const geometry:
 // The position parameter groups of `g` at the anchored rate `lr` (barycentric logits and
 // offsets); free positions are metres, so they take a tenth of it — 3DGS's 1.6e-4 × the rig
 // radius, since Adam moves every coordinate by about its rate on its first steps.
+// `decay`: the rates fall exponentially to 1e-3 of themselves over the step.
 std::vector<ParamGroup> position_groups(model::AnchoredGaussians& g, double lr,
-                                        const std::string& prefix = "");
+                                        const std::string& prefix = "", bool decay = true);
 
 // (name, tensor) of each group, for the finished-stage checkpoints.
 std::vector<std::pair<std::string, at::Tensor*>> named_tensors(

@@ -1,0 +1,26 @@
+#pragma once
+// δ_min keeps a Gaussian outside the body next to its own face; a large offset can still carry
+// it into another body part (a sleeve's inner side lifted into the torso, one thigh's garment
+// into the other). This lowers such Gaussians along their own normal rays until they are outside
+// the body under both readings of penetration: the paper's (nearest coarse face centre, along
+// that face's normal) and the exact signed distance to the coarse body.
+#include <ATen/core/Tensor.h>
+
+#include "dama/model/anchored.h"
+
+namespace dama::model {
+
+// Signed clearance (N) float64 of points (N,3): the smaller of the two readings (negative:
+// inside). coarse_vertices (Vc,3), coarse_faces (Fc,3).
+at::Tensor body_clearance(const at::Tensor& points, const at::Tensor& coarse_vertices,
+                          const at::Tensor& coarse_faces);
+
+// Positive offsets: halves the free part of the offset (above δ_min and the stacking base) of
+// every Gaussian whose clearance is below `margin`, up to `rounds` times, then drops it to
+// softplus(−10). Keeps everything else. Returns how many Gaussians were lowered. In place.
+// (Signed and free parameterisations are left alone: their penetration is the ablation's point.)
+std::int64_t lower_into_clearance(AnchoredGaussians& g, const AnchorSurface& surface,
+                                  const at::Tensor& coarse_vertices, const at::Tensor& coarse_faces,
+                                  double margin = 2e-5, int rounds = 12);
+
+}  // namespace dama::model
