@@ -19,7 +19,7 @@ NLOHMANN_DEFINE_TYPE_NON_INTRUSIVE_WITH_DEFAULT(Stage3Config, iterations_per_lay
                                                 hull_fraction, hull_max_height,
                                                 init_color_from_images, skin_under_garments,
                                                 distance_on_surface, hair_priors, joint_rotations,
-                                                optimise_opacity)
+                                                optimise_opacity, initial_opacity)
 NLOHMANN_DEFINE_TYPE_NON_INTRUSIVE_WITH_DEFAULT(ReconConfig, preset, seed, resolution, subdivide,
                                                 mean_param, method, checkpoint_every, stage1,
                                                 stage2, stage3)

@@ -325,6 +325,8 @@ avatar::LayeredAvatar fit_layers(const StageContext& ctx, const Stage3Config& cf
     layers.push_back({label, seed_layer(lifted, surface, faces,
                                         is_garment(label) ? cfg.copies_garment : cfg.copies_skin)});
     auto& g = layers.back().g;
+    const auto o = static_cast<float>(std::clamp(cfg.initial_opacity, 1e-3, 1 - 1e-6));
+    g.opacity_logit = at::full({g.size()}, std::log(o / (1 - o)));
     if (cfg.init_color_from_images)
       g.features = mean_colors[label].view({1, 3}).expand({g.size(), 3}).clone();
   }

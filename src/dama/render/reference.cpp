@@ -111,7 +111,7 @@ DenseImage composite(const DenseSplats& s, const Tensor& xs, const Tensor& ys) {
   const Tensor u = p0 / p2_safe, v = p1 / p2_safe;
   const Tensor rho3 = u * u + v * v;
   const Tensor dx = xs - s.cx.unsqueeze(0), dy = ys - s.cy.unsqueeze(0);
-  const Tensor rho2 = 2 * (dx * dx + dy * dy);
+  const Tensor rho2 = 8 * (dx * dx + dy * dy);  // the low-pass filter, σ = √2/4 px
   const Tensor lowpass = (rho3 <= rho2).logical_not();
   const Tensor rho = at::where(lowpass, rho2, rho3);
   const Tensor G = at::exp(-0.5 * rho);

@@ -212,8 +212,8 @@ DAMA_LANES_INLINE void accumulate_geometry_vjp(
   const V dmw[3] = {dx * dhu[0] + row.dy * dhv[0] + dL_dz * e.u,
                     dx * dhu[1] + row.dy * dhv[1] + dL_dz * e.v,
                     dx * dhu[2] + row.dy * dhv[2] + dL_dz};
-  // Low-pass branch: ρ₂ = 2‖x − c‖², ∂L/∂c = 2 G ∂L/∂G (x − c); z = M_w[2].
-  const V k = S(2) * e.G * dL_dG;
+  // Low-pass branch: ρ₂ = f‖x − c‖² (f = kFilterInvSq), ∂L/∂c = f G ∂L/∂G (x − c); z = M_w[2].
+  const V k = S(kFilterInvSq) * e.G * dL_dG;
   const M isect = used & ~e.lowpass;
   const M filt = used & e.lowpass;
   const V zero{};
