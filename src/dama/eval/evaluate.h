@@ -16,8 +16,8 @@ namespace dama::eval {
 
 struct EvalOptions {
   std::string lpips_model;  // TorchScript LPIPS module: forward(a, b) with (1,3,H,W) in [−1,1]
-  std::string body_model_path;  // overrides the avatar's SMPL-X path when set
-  std::string renders_dir;      // when set: <view>_rgb.png and <view>_labels.png per test view
+  std::string body_model_path;       // overrides the avatar's SMPL-X path when set
+  std::string renders_dir;           // when set: <view>_rgb.png and <view>_labels.png per test view
   std::string offset_histogram_png;  // when set and gt/ has layer meshes: offset-error histograms
 };
 

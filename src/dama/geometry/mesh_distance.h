@@ -34,8 +34,7 @@ class MeshDistance {
   at::Tensor signed_distance(const at::Tensor& queries) const;
   // Ray parameters (Q) of the first crossing of origins + t·directions with the mesh, either
   // side, for t in (0, t_max]; NaN where a ray meets nothing. origins, directions: (Q,3).
-  at::Tensor ray_hits(const at::Tensor& origins, const at::Tensor& directions,
-                      double t_max) const;
+  at::Tensor ray_hits(const at::Tensor& origins, const at::Tensor& directions, double t_max) const;
 
  private:
   struct Impl;

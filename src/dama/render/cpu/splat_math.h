@@ -17,7 +17,7 @@
 
 namespace dama::render::cpu {
 
-constexpr double kCutoffSq = 9.0;     // 3σ in splat space: ρ ≤ 9
+constexpr double kCutoffSq = 9.0;  // 3σ in splat space: ρ ≤ 9
 constexpr double kFilterInvSq = 8.0;  // low-pass: ρ₂ = 8‖x − c‖² (σ = √2/4 px; docs/rasterizer.md)
 constexpr double kMinRadius = 1.0606601717798212;  // 3σ of the low-pass filter, px
 constexpr double kBoxMargin = 1e-2;                // px added to the culling box
