@@ -48,6 +48,8 @@ const std::vector<Variant>& all_variants() {
       {"no_stage2", "without stage 2",
        [](dama::recon::ReconConfig& c) { c.stage2.enabled = false; }},
       {"2dgs", "plain 2DGS", [](dama::recon::ReconConfig& c) { c.method = "2dgs"; }},
+      {"no_body_refinement", "the body fit as given (no refinement)",
+       [](dama::recon::ReconConfig& c) { c.stage1.refine_body = false; }},
       // Stage-3 recipe ablations (one switch each, then all of them: the previous recipe).
       {"no_hull", "offsets start on the body, not at the visual hull",
        [](dama::recon::ReconConfig& c) { c.stage3.init_offsets_from_hull = false; }},
@@ -273,6 +275,23 @@ std::string tables(const Args& a, const std::vector<int>& subjects, const Runs& 
                 {"/metrics/chamfer/mean_mm", 2},
                 {"/metrics/penetration_paper/rate_percent", 2},
                 {"/reconstruct_seconds", 0}});
+  md << "\n## Table 6: body-fit refinement\n\n| variant | joint error, given (mm) ↓ | refined (mm) "
+        "↓ | vertex error, given (mm) ↓ | refined (mm) ↓ | PSNR ↑ | mIoU ↑ | CD (mm) ↓ | PR (%) ↓ "
+        "| "
+        "PR exact (%) ↓ | reconstruct (s) |\n| --- | ---: | ---: | ---: | ---: | ---: | ---: | "
+        "---: | "
+        "---: | ---: | ---: |\n";
+  variant_rows(md, runs, {"dama", "no_body_refinement"},
+               {{"/metrics/body_error/given/joint_mm", 1},
+                {"/metrics/body_error/refined/joint_mm", 1},
+                {"/metrics/body_error/given/vertex_mm", 1},
+                {"/metrics/body_error/refined/vertex_mm", 1},
+                {"/metrics/psnr", 2},
+                {"/metrics/miou", 4},
+                {"/metrics/chamfer/mean_mm", 2},
+                {"/metrics/penetration_paper/rate_percent", 2},
+                {"/metrics/penetration_exact/rate_percent", 2},
+                {"/reconstruct_seconds", 0}});
   return md.str();
 }
 
@@ -302,9 +321,10 @@ void setup(CLI::App& cmd) {
       ->check(CLI::NonNegativeNumber);
   cmd.add_option(
       "--variants", a->variants,
-      "comma-separated: dama, signed, free, no_label_smoothness, no_stage2, 2dgs, and the stage-3 "
-      "recipe ablations no_hull, decay_position, grey_init, no_skin_under, distance_on_mean, "
-      "hair_priors, joint_no_rotations, previous_recipe (default: the first six)");
+      "comma-separated: dama, signed, free, no_label_smoothness, no_stage2, 2dgs, "
+      "no_body_refinement, and the stage-3 recipe ablations no_hull, decay_position, grey_init, "
+      "no_skin_under, distance_on_mean, hair_priors, joint_no_rotations, previous_recipe "
+      "(default: the first six)");
   cmd.callback([a] { run(*a); });
 }
 

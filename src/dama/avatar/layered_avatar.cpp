@@ -93,6 +93,8 @@ void save_avatar(const fs::path& dir, const LayeredAvatar& avatar) {
                       {"gaussians", l.gaussians.size()}});
   }
   body::write_body_params_npz(dir / "body.npz", avatar.body.params);
+  if (avatar.body.given_params)
+    body::write_body_params_npz(dir / "body_given.npz", *avatar.body.given_params);
   if (avatar.face_labels.stage1.defined() && avatar.face_labels.stage2.defined()) {
     io::Npz npz;
     npz.arrays["stage1"] = avatar.face_labels.stage1.to(at::kLong).contiguous();
@@ -107,7 +109,8 @@ void save_avatar(const fs::path& dir, const LayeredAvatar& avatar) {
                     {"gender", avatar.body.gender},
                     {"builtin_faces", avatar.body.builtin_faces},
                     {"subdivide", avatar.body.subdivide},
-                    {"params", "body.npz"}}},
+                    {"params", "body.npz"},
+                    {"given_params", avatar.body.given_params ? Json("body_given.npz") : Json()}}},
                   {"config", avatar.config}};
   write_json(dir / "avatar.json", j);
 }
@@ -127,6 +130,9 @@ LayeredAvatar load_avatar(const fs::path& dir) {
   avatar.body.subdivide = json_get_or<int>(body, "subdivide", 0, src + ": body");
   avatar.body.params =
       body::read_body_params_npz(dir / json_get<std::string>(body, "params", src + ": body"));
+  if (body.contains("given_params") && body.at("given_params").is_string())
+    avatar.body.given_params =
+        body::read_body_params_npz(dir / body.at("given_params").get<std::string>());
   avatar.config = json_get_or<Json>(j, "config", Json::object(), src);
   if (fs::exists(dir / "face_labels.npz")) {
     const io::Npz npz = io::read_npz(dir / "face_labels.npz");

@@ -7,6 +7,7 @@
 //   body.npz      the body parameters the avatar was reconstructed in
 //   face_labels.npz  stage1, stage2: (F) int64 anchor-face labels of the reconstruction
 #include <filesystem>
+#include <optional>
 #include <string>
 #include <vector>
 
@@ -29,7 +30,8 @@ struct BodyReference {
   std::string gender = "neutral";
   std::int64_t builtin_faces = 30000;
   int subdivide = 0;
-  body::BodyParams params;
+  body::BodyParams params;  // the body the Gaussians are anchored to (refined when refined)
+  std::optional<body::BodyParams> given_params;  // the fit given to reconstruct, when refined
 };
 
 // The label of every anchor face after label lifting and after its refinement (stages 1, 2).

@@ -102,6 +102,18 @@ void add_face_label_scores(const avatar::LayeredAvatar& avatar, const model::Bod
   r.face_miou_stage2 = score(labels.stage2);
 }
 
+void add_body_errors(const avatar::LayeredAvatar& avatar, const model::BodyRig& rig,
+                     const fs::path& data, EvalResult& r) {
+  const fs::path path = data / "gt" / "body.npz";
+  if (!fs::exists(path)) return;
+  const body::BodyParams truth = body::read_body_params_npz(path);
+  truth.validate(path.string());
+  const auto& body = avatar.body;
+  r.body_given =
+      body_error(rig.coarse, body.given_params ? *body.given_params : body.params, truth);
+  if (body.given_params) r.body_refined = body_error(rig.coarse, body.params, truth);
+}
+
 constexpr double kHistogramRangeMm = 30;
 constexpr int kHistogramBins = 60;
 
@@ -189,6 +201,7 @@ EvalResult evaluate(const avatar::LayeredAvatar& avatar, const fs::path& data,
   }
   add_offset_errors(avatar, posed.surface, data, r);
   add_face_label_scores(avatar, rig, data, r);
+  add_body_errors(avatar, rig, data, r);
   if (!o.offset_histogram_png.empty()) {
     std::vector<HistogramRow> rows;
     for (const auto& layer : avatar.layers) {
@@ -240,21 +253,26 @@ Json to_json(const EvalResult& r) {
                     {"order_violation_percent", m.order_violation_percent},
                     {"offset_error", offset_json(m.offset)}};
   }
-  return {{"test_views", r.test_views},
-          {"psnr", r.psnr},
-          {"ssim", r.ssim},
-          {"lpips", r.lpips ? Json(*r.lpips) : Json("n/a (no LPIPS weights)")},
-          {"chamfer", chamfer_json(r.chamfer)},
-          {"penetration_paper", to_json(r.penetration_paper)},
-          {"penetration_exact", to_json(r.penetration_exact)},
-          {"miou", r.miou},
-          {"macc", r.macc},
-          {"mf1", r.mf1},
-          {"garment_offset_error", offset_json(r.garment_offset)},
-          {"face_label_miou",
-           {{"stage1", r.face_miou_stage1 ? Json(*r.face_miou_stage1) : Json()},
-            {"stage2", r.face_miou_stage2 ? Json(*r.face_miou_stage2) : Json()}}},
-          {"layers", layers}};
+  auto body_json = [](const std::optional<BodyError>& e) {
+    return e ? Json{{"joint_mm", e->joint_mm}, {"vertex_mm", e->vertex_mm}} : Json();
+  };
+  return {
+      {"test_views", r.test_views},
+      {"body_error", {{"given", body_json(r.body_given)}, {"refined", body_json(r.body_refined)}}},
+      {"psnr", r.psnr},
+      {"ssim", r.ssim},
+      {"lpips", r.lpips ? Json(*r.lpips) : Json("n/a (no LPIPS weights)")},
+      {"chamfer", chamfer_json(r.chamfer)},
+      {"penetration_paper", to_json(r.penetration_paper)},
+      {"penetration_exact", to_json(r.penetration_exact)},
+      {"miou", r.miou},
+      {"macc", r.macc},
+      {"mf1", r.mf1},
+      {"garment_offset_error", offset_json(r.garment_offset)},
+      {"face_label_miou",
+       {{"stage1", r.face_miou_stage1 ? Json(*r.face_miou_stage1) : Json()},
+        {"stage2", r.face_miou_stage2 ? Json(*r.face_miou_stage2) : Json()}}},
+      {"layers", layers}};
 }
 
 std::string to_markdown(const EvalResult& r) {
@@ -293,6 +311,14 @@ std::string to_markdown(const EvalResult& r) {
   if (r.face_miou_stage1 && r.face_miou_stage2) {
     out << "\nPer-face label mIoU: " << fmt(*r.face_miou_stage1, 4) << " after stage 1, "
         << fmt(*r.face_miou_stage2, 4) << " after stage 2.\n";
+  }
+  if (r.body_given) {
+    out << "\nBody fit vs gt/body.npz: mean joint error " << fmt(r.body_given->joint_mm, 1)
+        << " mm, vertex error " << fmt(r.body_given->vertex_mm, 1) << " mm as given";
+    if (r.body_refined)
+      out << "; " << fmt(r.body_refined->joint_mm, 1) << " mm, "
+          << fmt(r.body_refined->vertex_mm, 1) << " mm refined";
+    out << ".\n";
   }
   return out.str();
 }

@@ -9,6 +9,7 @@
 
 #include "dama/avatar/layered_avatar.h"
 #include "dama/core/json.h"
+#include "dama/eval/body_error.h"
 #include "dama/eval/metrics.h"
 #include "dama/eval/offset_error.h"
 
@@ -39,6 +40,9 @@ struct EvalResult {
   std::optional<OffsetError> garment_offset;   // shoes, upper, lower, outer layers together
   // The avatar's anchor-face labels after stages 1 and 2 vs gt/face_labels.npy (mIoU, 1..6).
   std::optional<double> face_miou_stage1, face_miou_stage2;
+  // The body fit given to reconstruct and the avatar's (refined) body vs gt/body.npz; `refined`
+  // only when the avatar refined its body.
+  std::optional<BodyError> body_given, body_refined;
 };
 
 // Renders the avatar in its own body pose from every test view of the dataset at the data's

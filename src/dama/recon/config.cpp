@@ -4,10 +4,12 @@
 
 namespace dama::recon {
 
-NLOHMANN_DEFINE_TYPE_NON_INTRUSIVE_WITH_DEFAULT(Stage1Config, iterations, label_smoothness_from,
-                                                lambda_color, lambda_scale, lambda_normal,
-                                                lambda_label, neighbours, lr_position, lr_logits,
-                                                lr_scale, lr_rotation)
+NLOHMANN_DEFINE_TYPE_NON_INTRUSIVE_WITH_DEFAULT(
+    Stage1Config, iterations, label_smoothness_from, lambda_color, lambda_scale, lambda_normal,
+    lambda_label, neighbours, lr_position, lr_logits, lr_scale, lr_rotation, refine_body,
+    body_iterations, body_lambda_silhouette, body_lambda_skin, body_lambda_pose,
+    body_pose_sigma_deg, body_lambda_translation, body_translation_sigma, body_lambda_shape,
+    body_lr_pose, body_lr_translation, body_lr_shape, body_skin_pixels, body_views_per_iteration)
 NLOHMANN_DEFINE_TYPE_NON_INTRUSIVE_WITH_DEFAULT(Stage2Config, enabled, area_threshold)
 NLOHMANN_DEFINE_TYPE_NON_INTRUSIVE_WITH_DEFAULT(
     Stage3Config, iterations_per_layer, joint_iterations, copies_garment, copies_skin, lambda_color,
@@ -74,6 +76,7 @@ ReconConfig preset_config(const std::string& name) {
     c.subdivide = 0;
     c.checkpoint_every = 50;
     c.stage1.iterations = 120;
+    c.stage1.body_iterations = 100;
     scale_logit_rate(c.stage1);
     c.stage3.iterations_per_layer = 40;
     c.stage3.joint_iterations = 30;

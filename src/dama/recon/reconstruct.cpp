@@ -13,6 +13,7 @@
 #include "dama/eval/metrics.h"
 #include "dama/io/image.h"
 #include "dama/io/npz.h"
+#include "dama/recon/body_refinement.h"
 #include "dama/recon/stages.h"
 
 namespace fs = std::filesystem;
@@ -129,6 +130,23 @@ avatar::LayeredAvatar run_stages(const StageContext& ctx, const ReconstructOptio
   return fit_layers(ctx, o.config.stage3, lifted);
 }
 
+// Replaces the given fit by its refinement (kept as ref.given_params).
+void refine_body_fit(const TrainingData& data, const model::BodyRig& rig, const ReconConfig& config,
+                     const Checkpointer& checkpoints, avatar::BodyReference& ref,
+                     ReconstructSummary& summary) {
+  StageTimer t(summary.stage_seconds["body_fit"]);
+  const BodyRefinement fit = refine_body(data.train, rig.coarse, ref.params, config.stage1,
+                                         &checkpoints, std::max(1, config.checkpoint_every));
+  log_info("stage 1: body fit, vertices outside the silhouettes by ", fit.silhouette_given_px,
+           " px → ", fit.silhouette_refined_px, " px (at 256²), objective ", fit.loss_given, " → ",
+           fit.loss_refined, ", self-intersections ", fit.self_intersections_given, " → ",
+           fit.self_intersections_refined);
+  summary.body_outside_given_px = fit.silhouette_given_px;
+  summary.body_outside_refined_px = fit.silhouette_refined_px;
+  ref.given_params = ref.params;
+  ref.params = fit.params;
+}
+
 }  // namespace
 
 ReconstructSummary reconstruct(const ReconstructOptions& o) {
@@ -136,9 +154,11 @@ ReconstructSummary reconstruct(const ReconstructOptions& o) {
   const io::Dataset dataset = io::read_dataset(o.data);
   prepare_output(o);
   const TrainingData data = load_training_data(dataset, o.config.resolution);
-  const avatar::BodyReference ref = body_reference(dataset, o);
+  avatar::BodyReference ref = body_reference(dataset, o);
   const model::BodyRig rig = avatar::make_rig(ref, (o.data / "scene.json").string());
   const Checkpointer checkpoints(o.out / "checkpoints", o.resume);
+  if (o.config.method == "dama" && o.config.stage1.refine_body)
+    refine_body_fit(data, rig, o.config, checkpoints, ref, summary);
   StageContext ctx;
   ctx.data = &data;
   ctx.rig = &rig;
@@ -177,6 +197,9 @@ ReconstructSummary reconstruct(const ReconstructOptions& o) {
             {"stage1_train_view_miou_on_body",
              json_number_or_null(summary.stage1_train_view_miou_on_body)},
             {"stage2_relabelled_faces", summary.stage2_relabelled_faces},
+            {"body_outside_px",
+             {{"given", json_number_or_null(summary.body_outside_given_px)},
+              {"refined", json_number_or_null(summary.body_outside_refined_px)}}},
             {"gaussians", summary.gaussians}};
   write_json(o.out / "summary.json", j);
   return summary;

@@ -24,9 +24,14 @@ struct ReconstructSummary {
   double stage1_train_view_miou_on_body = 0;  // the same where both are foreground
   std::int64_t stage2_relabelled_faces = 0;
   std::int64_t gaussians = 0;
+  // The body fit's containment distance (px at 256², body_refinement.h), given and refined;
+  // NaN when the body was not refined.
+  double body_outside_given_px = std::numeric_limits<double>::quiet_NaN();
+  double body_outside_refined_px = std::numeric_limits<double>::quiet_NaN();
 };
 
-// Writes into options.out: avatar.json, layers/, body.npz, config.json, export/{posed,canonical}/,
+// Writes into options.out: avatar.json, layers/, body.npz (body_given.npz beside it when the
+// fit was refined), config.json, export/{posed,canonical}/,
 // labels/ (anchor-face labels after stages 1 and 2), renders/ (test views per layer and
 // composite), summary.json, checkpoints/. Never reads the data's gt/.
 ReconstructSummary reconstruct(const ReconstructOptions& options);

@@ -1,0 +1,344 @@
+#include "dama/recon/body_refinement.h"
+
+#include <ATen/ATen.h>
+
+#include <algorithm>
+#include <cmath>
+#include <limits>
+
+#include "dama/body/skeleton.h"
+#include "dama/core/labels.h"
+#include "dama/core/log.h"
+#include "dama/core/progress.h"
+#include "dama/geometry/knn.h"
+#include "dama/geometry/mesh_checks.h"
+#include "dama/recon/stage_common.h"
+
+namespace dama::recon {
+namespace {
+
+constexpr double kReferenceSide = 256.0;
+constexpr double kDegree = M_PI / 180.0;
+constexpr int kRefinedJoints = 1 + body::kNumBodyJoints;  // the pelvis' global orientation + 21
+
+// Squared distance transform of one line (Felzenszwalb & Huttenlocher): d[q] = min_p (q−p)² + f[p].
+void distance_transform_1d(const std::vector<double>& f, std::vector<double>& d) {
+  const int n = static_cast<int>(f.size());
+  std::vector<int> v(n);
+  std::vector<double> z(n + 1);
+  int k = 0;
+  v[0] = 0;
+  z[0] = -std::numeric_limits<double>::infinity();
+  z[1] = std::numeric_limits<double>::infinity();
+  auto meet = [&](int q, int p) {  // where the parabolas of q and p intersect
+    return ((f[q] + double(q) * q) - (f[p] + double(p) * p)) / (2.0 * (q - p));
+  };
+  for (int q = 1; q < n; ++q) {
+    double s = meet(q, v[k]);
+    while (s <= z[k]) s = meet(q, v[--k]);  // z[0] = −∞ stops it
+    ++k;
+    v[k] = q;
+    z[k] = s;
+    z[k + 1] = std::numeric_limits<double>::infinity();
+  }
+  k = 0;
+  for (int q = 0; q < n; ++q) {
+    while (z[k + 1] < q) ++k;
+    d[q] = double(q - v[k]) * (q - v[k]) + f[v[k]];
+  }
+}
+
+// One training view as the refinement sees it.
+struct MaskView {
+  at::Tensor rotation;     // (3,3) world → camera
+  at::Tensor translation;  // (3)
+  double fx = 0, fy = 0, cx = 0, cy = 0;
+  int width = 0, height = 0;
+  double unit = 1;            // pixels → pixels of a 256-pixel side
+  at::Tensor outside;         // (H,W) float32 distance to the foreground, px
+  at::Tensor skin_pixels;     // (S,2) float32 (x, y) pixel centres labelled skin, index coords
+  double skin_tolerance = 0;  // px: a skin pixel this close to a coverage point is covered
+};
+
+// Points (V,3) → index coordinates (V,2) of their projections (pixel centres at integers).
+at::Tensor project(const MaskView& v, const at::Tensor& points) {
+  const auto pc = at::matmul(points, v.rotation.t()) + v.translation.view({1, 3});
+  const auto z = pc.select(1, 2).clamp_min(1e-3);
+  const auto x = pc.select(1, 0) / z * v.fx + (v.cx - 0.5);
+  const auto y = pc.select(1, 1) / z * v.fy + (v.cy - 0.5);
+  return at::stack({x, y}, 1);
+}
+
+// Bilinear value of the containment distance at xy (V,2), differentiable in xy; beyond the
+// image border the distance to the border is added.
+at::Tensor outside_distance_at(const MaskView& v, const at::Tensor& xy) {
+  const auto x = xy.select(1, 0), y = xy.select(1, 1);
+  const auto xc = x.clamp(0, v.width - 1), yc = y.clamp(0, v.height - 1);
+  const auto beyond = (x - xc).abs() + (y - yc).abs();
+  const auto x0 = xc.detach().floor().clamp_max(v.width - 2).to(at::kLong);
+  const auto y0 = yc.detach().floor().clamp_max(v.height - 2).to(at::kLong);
+  const auto fx = xc - x0.to(at::kFloat), fy = yc - y0.to(at::kFloat);
+  const auto flat = v.outside.view({-1});
+  auto at_px = [&](const at::Tensor& yy, const at::Tensor& xx) {
+    return flat.index_select(0, yy * v.width + xx);
+  };
+  return (1 - fy) * ((1 - fx) * at_px(y0, x0) + fx * at_px(y0, x0 + 1)) +
+         fy * ((1 - fx) * at_px(y0 + 1, x0) + fx * at_px(y0 + 1, x0 + 1)) + beyond;
+}
+
+// Points that cover the body's surface about twice as densely as its vertices: the vertices,
+// each face's edge midpoints and its centroid (shared midpoints repeat; harmless). (V + 4F, 3).
+at::Tensor coverage_points(const at::Tensor& vertices, const at::Tensor& faces) {
+  const auto a = vertices.index_select(0, faces.select(1, 0));
+  const auto b = vertices.index_select(0, faces.select(1, 1));
+  const auto c = vertices.index_select(0, faces.select(1, 2));
+  return at::cat({vertices, 0.5 * (a + b), 0.5 * (b + c), 0.5 * (c + a), (a + b + c) / 3.0});
+}
+
+// Median projected distance (px) between a vertex and its face's edge midpoint in view `v`.
+double median_spacing_px(const MaskView& v, const at::Tensor& vertices, const at::Tensor& faces) {
+  const auto xy = project(v, vertices);
+  const auto a = xy.index_select(0, faces.select(1, 0));
+  const auto b = xy.index_select(0, faces.select(1, 1));
+  return 0.5 * (a - b).norm(2, 1).median().item<double>();
+}
+
+// Every `step`-th pixel labelled skin, as index coordinates (S,2).
+at::Tensor skin_pixel_centres(const at::Tensor& mask, int max_pixels) {
+  const auto ij = (mask == kSkin).nonzero();  // (S,2) rows, cols
+  const std::int64_t s = ij.size(0);
+  const std::int64_t step =
+      std::max<std::int64_t>(1, (s + max_pixels - 1) / std::max(1, max_pixels));
+  const auto kept = ij.slice(0, 0, s, step).to(at::kFloat);
+  return at::stack({kept.select(1, 1), kept.select(1, 0)}, 1).contiguous();
+}
+
+std::vector<MaskView> mask_views(const std::vector<View>& views, const body::BodyModel& model,
+                                 const body::BodyParams& given, const Stage1Config& cfg) {
+  std::vector<MaskView> out;
+  const auto vertices = model.pose(given).vertices;
+  for (const auto& view : views) {
+    if (!view.mask.defined()) continue;
+    const auto fg = view.mask > 0;
+    if (!fg.any().item<bool>()) {
+      log_warn("body fit: view ", view.camera.name, " has an empty mask; not used");
+      continue;
+    }
+    MaskView m;
+    const auto w2c = view.camera.world_to_camera_tensor();
+    m.rotation = w2c.slice(0, 0, 3).slice(1, 0, 3).contiguous();
+    m.translation = w2c.slice(0, 0, 3).select(1, 3).contiguous();
+    m.fx = view.camera.fx();
+    m.fy = view.camera.fy();
+    m.cx = view.camera.cx();
+    m.cy = view.camera.cy();
+    m.width = view.camera.width;
+    m.height = view.camera.height;
+    m.unit = kReferenceSide / std::max(m.width, m.height);
+    // Zero up to half a pixel beyond the last foreground centre: the silhouette's own edge.
+    m.outside = (distance_to_foreground(fg) - 0.5).clamp_min(0);
+    m.skin_pixels = skin_pixel_centres(view.mask, cfg.body_skin_pixels);
+    m.skin_tolerance = std::max(0.5, 0.75 * median_spacing_px(m, vertices, model.faces()));
+    out.push_back(std::move(m));
+  }
+  return out;
+}
+
+// The refined quantities, as offsets from the given fit.
+struct BodyDeltas {
+  at::Tensor rotations;    // (22,3) axis-angle added to the global orientation and body joints
+  at::Tensor translation;  // (3)
+  at::Tensor betas;        // (B) added to the first B betas (B may be 0)
+};
+
+struct Objective {
+  at::Tensor total, silhouette_px, skin_px;
+};
+
+class BodyObjective {
+ public:
+  BodyObjective(std::vector<MaskView> views, const body::BodyModel& model,
+                const body::BodyParams& given, const Stage1Config& cfg)
+      : views_(std::move(views)), model_(model), cfg_(cfg) {
+    pose_ = model.full_pose(given);                      // (55,3)
+    shape_ = model.shape_vector(given);                  // (S)
+    transl_ = given.transl.to(at::kFloat).reshape({3});  // (3)
+  }
+
+  std::size_t num_views() const { return views_.size(); }
+  std::int64_t num_betas() const { return std::min(model_.num_betas(), shape_.size(0)); }
+
+  at::Tensor vertices(const BodyDeltas& d) const {
+    const auto pose =
+        at::cat({pose_.slice(0, 0, kRefinedJoints) + d.rotations, pose_.slice(0, kRefinedJoints)});
+    auto shape = shape_;
+    if (d.betas.numel() > 0)
+      shape = at::cat(
+          {shape_.slice(0, 0, d.betas.numel()) + d.betas, shape_.slice(0, d.betas.numel())});
+    return model_
+        .forward(pose.unsqueeze(0), shape.unsqueeze(0), (transl_ + d.translation).view({1, 3}))
+        .vertices[0];
+  }
+
+  // Over every `stride`-th view starting at `first` (all views by default).
+  Objective operator()(const BodyDeltas& d, std::size_t first = 0, std::size_t stride = 1) const {
+    const auto v = vertices(d);
+    at::Tensor silhouette = at::zeros({}), skin = at::zeros({});
+    std::size_t used = 0;
+    for (std::size_t i = first; i < views_.size(); i += stride, ++used) {
+      const MaskView& view = views_[i];
+      const auto xy = project(view, v);
+      silhouette = silhouette + view.unit * outside_distance_at(view, xy).mean();
+      if (view.skin_pixels.size(0) == 0) continue;
+      const auto cover = project(view, coverage_points(v, model_.faces()));
+      const auto flat = at::cat({cover.detach(), at::zeros({cover.size(0), 1})}, 1);
+      const auto queries = at::cat({view.skin_pixels, at::zeros({view.skin_pixels.size(0), 1})}, 1);
+      const auto nearest = geometry::PointIndex(flat).nearest(queries);
+      const auto gap = (cover.index_select(0, nearest) - view.skin_pixels).norm(2, 1);
+      skin = skin + view.unit * (gap - view.skin_tolerance).clamp_min(0).mean();
+    }
+    const double n = static_cast<double>(std::max<std::size_t>(1, used));
+    silhouette = silhouette / n;
+    skin = skin / n;
+    return {cfg_.body_lambda_silhouette * silhouette + cfg_.body_lambda_skin * skin + prior(d),
+            silhouette, skin};
+  }
+
+ private:
+  at::Tensor prior(const BodyDeltas& d) const {
+    const double sigma = cfg_.body_pose_sigma_deg * kDegree;
+    const auto sq = d.rotations.pow(2).sum(1);
+    auto p = cfg_.body_lambda_pose * (sq / (sq + sigma * sigma)).sum() +
+             cfg_.body_lambda_translation * d.translation.pow(2).sum() /
+                 (cfg_.body_translation_sigma * cfg_.body_translation_sigma);
+    if (d.betas.numel() > 0) p = p + cfg_.body_lambda_shape * d.betas.pow(2).sum();
+    return p;
+  }
+
+  std::vector<MaskView> views_;
+  const body::BodyModel& model_;
+  const Stage1Config& cfg_;
+  at::Tensor pose_, shape_, transl_;
+};
+
+body::BodyParams apply(const body::BodyParams& given, const BodyDeltas& d) {
+  body::BodyParams p = given;
+  const auto r = d.rotations.detach();
+  p.global_orient = given.global_orient.to(at::kFloat).reshape({3}) + r[0];
+  p.body_pose = given.body_pose.to(at::kFloat).reshape({63}) + r.slice(0, 1).reshape({63});
+  p.transl = given.transl.to(at::kFloat).reshape({3}) + d.translation.detach();
+  p.betas = given.betas.to(at::kFloat).clone();
+  if (d.betas.numel() > 0) p.betas.slice(0, 0, d.betas.numel()).add_(d.betas.detach());
+  return p;
+}
+
+BodyDeltas scaled(const BodyDeltas& d, double s) {
+  return {d.rotations.detach() * s, d.translation.detach() * s, d.betas.detach() * s};
+}
+
+std::int64_t self_intersections(const body::BodyModel& model, const body::BodyParams& p) {
+  return geometry::find_self_intersections(model.pose(p).vertices, model.faces(), 0).count;
+}
+
+}  // namespace
+
+at::Tensor distance_to_foreground(const at::Tensor& foreground) {
+  const std::int64_t h = foreground.size(0), w = foreground.size(1);
+  const auto fg = foreground.to(at::kBool).contiguous();
+  const bool* in = fg.data_ptr<bool>();
+  auto out = at::empty({h, w}, at::kFloat);
+  if (h == 0 || w == 0) return out;
+  if (!fg.any().item<bool>()) return out.fill_(std::numeric_limits<float>::infinity());
+  constexpr double kFar = 1e20;
+  std::vector<double> grid(h * w);
+  for (std::int64_t i = 0; i < h * w; ++i) grid[i] = in[i] ? 0.0 : kFar;
+  std::vector<double> f, d;
+  f.resize(h);
+  d.resize(h);
+  for (std::int64_t x = 0; x < w; ++x) {
+    for (std::int64_t y = 0; y < h; ++y) f[y] = grid[y * w + x];
+    distance_transform_1d(f, d);
+    for (std::int64_t y = 0; y < h; ++y) grid[y * w + x] = d[y];
+  }
+  f.resize(w);
+  d.resize(w);
+  float* o = out.data_ptr<float>();
+  for (std::int64_t y = 0; y < h; ++y) {
+    std::copy(grid.begin() + y * w, grid.begin() + (y + 1) * w, f.begin());
+    distance_transform_1d(f, d);
+    for (std::int64_t x = 0; x < w; ++x) o[y * w + x] = static_cast<float>(std::sqrt(d[x]));
+  }
+  return out;
+}
+
+BodyRefinement refine_body(const std::vector<View>& views, const body::BodyModel& model,
+                           const body::BodyParams& given, const Stage1Config& cfg,
+                           const Checkpointer* checkpoints, int checkpoint_every) {
+  BodyRefinement out;
+  std::vector<MaskView> mv = mask_views(views, model, given, cfg);
+  require(!mv.empty(), "stage1.refine_body",
+          "no training view has a label mask to fit the body to");
+  const BodyObjective objective(std::move(mv), model, given, cfg);
+  BodyDeltas d{at::zeros({kRefinedJoints, 3}), at::zeros({3}), at::zeros({objective.num_betas()})};
+  std::vector<ParamGroup> groups{
+      {"body_rotations", &d.rotations, cfg.body_lr_pose, true},
+      {"body_translation", &d.translation, cfg.body_lr_translation, true}};
+  if (d.betas.numel() > 0) groups.push_back({"body_betas", &d.betas, cfg.body_lr_shape, true});
+  const auto finished = named_tensors(groups);
+  {
+    at::NoGradGuard no_grad;
+    const auto o = objective(scaled(d, 0));
+    out.loss_given = o.total.item<double>();
+    out.silhouette_given_px = o.silhouette_px.item<double>();
+  }
+  if (!checkpoints || !checkpoints->restore_finished("body", finished)) {
+    StageOptimizer opt(groups, cfg.body_iterations, 0.05);
+    const int start = checkpoints ? checkpoints->restore("body", opt) : 0;
+    // Each iteration sees an interleaved subset of the views, every view every `stride` steps.
+    const std::size_t per_step =
+        static_cast<std::size_t>(std::max(1, cfg.body_views_per_iteration));
+    const std::size_t stride = (objective.num_views() + per_step - 1) / per_step;
+    ProgressBar bar("stage 1: body fit", cfg.body_iterations);
+    for (int it = start; it < cfg.body_iterations; ++it) {
+      const Objective o = objective(d, static_cast<std::size_t>(it) % stride, stride);
+      opt.zero_grad();
+      o.total.backward();
+      opt.step(it);
+      bar.update(it + 1, {{"loss", o.total.item<double>()},
+                          {"outside px", o.silhouette_px.item<double>()},
+                          {"skin px", o.skin_px.item<double>()}});
+      if (checkpoints && checkpoint_every > 0 && (it + 1) % checkpoint_every == 0 &&
+          it + 1 < cfg.body_iterations)
+        checkpoints->save("body", it + 1, opt);
+    }
+    bar.finish();
+    detach_all(groups);
+    if (checkpoints) checkpoints->save_finished("body", finished);
+  }
+  detach_all(groups);
+
+  // A refined body may not cross itself more than the given one did.
+  out.self_intersections_given = self_intersections(model, given);
+  double s = 1;
+  out.self_intersections_refined = self_intersections(model, apply(given, d));
+  while (out.self_intersections_refined > out.self_intersections_given && out.pullbacks < 4) {
+    s *= 0.5;
+    ++out.pullbacks;
+    out.self_intersections_refined = self_intersections(model, apply(given, scaled(d, s)));
+  }
+  if (out.self_intersections_refined > out.self_intersections_given) {
+    log_warn(
+        "body fit: the refined body crosses itself more than the given one; keeping the given fit");
+    s = 0;
+    out.self_intersections_refined = out.self_intersections_given;
+  }
+  const BodyDeltas final_d = scaled(d, s);
+  out.params = apply(given, final_d);
+  at::NoGradGuard no_grad;
+  const auto o = objective(final_d);
+  out.loss_refined = o.total.item<double>();
+  out.silhouette_refined_px = o.silhouette_px.item<double>();
+  return out;
+}
+
+}  // namespace dama::recon

@@ -1,0 +1,50 @@
+#pragma once
+// Correcting the given body fit from the training masks, before the labels are lifted onto it.
+// Every Gaussian is anchored to the body, and positive offsets cannot move a surfel inward or
+// sideways, so a limb posed a few degrees off puts its garment where the images do not see it.
+//
+// What the masks say about the body regardless of the garments over it:
+//   - containment: every body vertex projects inside the foreground silhouette of every view
+//     (the body is inside every layer's visual hull);
+//   - skin coverage: every pixel labelled skin is covered by the projected body (skin is the
+//     body's own surface).
+// Neither needs visibility, and neither pulls the body out into a loose garment, which a label or
+// alpha render against the masks would. The global orientation, translation, the 21 body joints
+// and the betas move under these two terms and a prior towards the given fit: a robust
+// (Geman–McClure) penalty per joint, so that one badly wrong joint can still move while an
+// unobserved one stays where it was, and quadratic penalties on translation and shape. The body
+// models carry no joint limits; a refined body that self-intersects more than the given one is
+// pulled back towards it.
+#include <ATen/core/Tensor.h>
+
+#include <cstdint>
+#include <vector>
+
+#include "dama/body/body_model.h"
+#include "dama/recon/config.h"
+#include "dama/recon/optimisation.h"
+#include "dama/recon/training_data.h"
+
+namespace dama::recon {
+
+struct BodyRefinement {
+  body::BodyParams params;         // the refined body
+  double loss_given = 0;           // the objective at the given fit
+  double loss_refined = 0;         // … and at the refined one
+  double silhouette_given_px = 0;  // mean containment distance of the vertices (px at 256²)
+  double silhouette_refined_px = 0;
+  std::int64_t self_intersections_given = 0, self_intersections_refined = 0;
+  int pullbacks = 0;  // halvings towards the given fit forced by self-intersection growth
+};
+
+// Refines `given` on the views that have masks. `checkpoints` (optional) makes the run resumable
+// under the stage name "body".
+BodyRefinement refine_body(const std::vector<View>& views, const body::BodyModel& model,
+                           const body::BodyParams& given, const Stage1Config& config,
+                           const Checkpointer* checkpoints = nullptr, int checkpoint_every = 0);
+
+// Euclidean distance (pixels) from every pixel centre to the nearest foreground pixel centre,
+// 0 on the foreground; +inf everywhere when there is none. foreground: (H,W) bool → (H,W) float32.
+at::Tensor distance_to_foreground(const at::Tensor& foreground);
+
+}  // namespace dama::recon

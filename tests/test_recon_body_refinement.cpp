@@ -1,0 +1,175 @@
+// The body-fit refinement on a synthetic subject with a known answer: the masks are rendered
+// from the true body, the fit handed to it is the truth with one arm swung by 10° and the whole
+// body moved by 3 cm; and a hand hidden in a garment stays where the fit put it.
+#include <gtest/gtest.h>
+#include <torch/torch.h>
+
+#include <cmath>
+#include <map>
+
+#include "dama/avatar/layered_avatar.h"
+#include "dama/body/body_params.h"
+#include "dama/body/skeleton.h"
+#include "dama/core/labels.h"
+#include "dama/geometry/rotation.h"
+#include "dama/io/dataset.h"
+#include "dama/recon/body_refinement.h"
+#include "dama/recon/reconstruct.h"
+#include "dama/synth/synthesize.h"
+#include "support/test_support.h"
+
+namespace fs = std::filesystem;
+using namespace dama;
+
+namespace {
+
+constexpr double kDeg = M_PI / 180.0;
+
+// Subject 0 (t-shirt: bare forearms) at 256², 8 training views, the exact fit.
+struct Subject {
+  test::TempDir dir{"dama_body_fit"};
+  io::Dataset dataset;
+  recon::TrainingData data;
+  std::unique_ptr<model::BodyRig> rig;
+  body::BodyParams truth;
+  Subject() {
+    synth::SynthOptions o;
+    o.subject = 0;
+    o.resolution = 256;
+    o.supersample = 1;
+    o.rig.train_views = 8;
+    o.rig.test_views = 1;
+    o.samples = 1000;
+    o.body_faces = 12000;
+    o.fit_noise = {0, 0, 0};
+    synth::synthesize(o, dir.path());
+    dataset = io::read_dataset(dir.path());
+    data = recon::load_training_data(dataset, 0);
+    avatar::BodyReference ref;
+    ref.builtin_faces = 12000;
+    rig = std::make_unique<model::BodyRig>(avatar::make_rig(ref, "test"));
+    truth = body::read_body_params_npz(dir / "gt/body.npz");
+  }
+};
+
+Subject& subject() {
+  static Subject s;
+  return s;
+}
+
+// The fit rotated at joint `joint` (1..21) by `angle` about `axis` (3), applied after its pose.
+body::BodyParams rotated_joint(const body::BodyParams& p, std::int64_t joint, at::Tensor axis,
+                               double angle) {
+  body::BodyParams out = p;
+  out.body_pose = p.body_pose.clone();
+  auto aa = out.body_pose.narrow(0, 3 * (joint - 1), 3);
+  const auto r = at::matmul(geometry::axis_angle_to_matrix(axis / axis.norm() * angle),
+                            geometry::axis_angle_to_matrix(aa.clone()));
+  aa.copy_(geometry::matrix_to_axis_angle(r));
+  return out;
+}
+
+double angle_between_deg(const at::Tensor& a, const at::Tensor& b) {
+  const double c = (at::dot(a, b) / (a.norm() * b.norm())).item<double>();
+  return std::acos(std::min(1.0, std::max(-1.0, c))) / kDeg;
+}
+
+}  // namespace
+
+TEST(DistanceToForeground, MatchesBruteForce) {
+  const auto fg = at::rand({23, 31}) > 0.93;
+  const auto d = recon::distance_to_foreground(fg);
+  const auto pts = fg.nonzero().to(at::kFloat);  // (P,2) rows, cols
+  ASSERT_GT(pts.size(0), 0);
+  for (int i = 0; i < 23; ++i) {
+    for (int j = 0; j < 31; ++j) {
+      const auto q = at::tensor({float(i), float(j)}).view({1, 2});
+      const double expected = (pts - q).norm(2, 1).min().item<double>();
+      EXPECT_NEAR(d[i][j].item<double>(), expected, 1e-4) << i << "," << j;
+    }
+  }
+  EXPECT_TRUE(
+      std::isinf(recon::distance_to_foreground(at::zeros({4, 5}, at::kBool))[2][3].item<float>()));
+}
+
+TEST(BodyRefinement, RecoversASwungArmAndATranslation) {
+  Subject& s = subject();
+  const auto& model = s.rig->coarse;
+  body::BodyParams given =
+      rotated_joint(s.truth, body::kLeftShoulder, at::tensor({0.f, 0.f, 1.f}), 10 * kDeg);
+  given.transl = s.truth.transl + at::tensor({0.03f, 0.f, 0.f});
+  const recon::Stage1Config cfg;
+  const recon::BodyRefinement r = recon::refine_body(s.data.train, model, given, cfg);
+
+  auto arm = [&](const body::BodyParams& p) {
+    const auto j = model.pose(p).joints;
+    return j[body::kLeftWrist] - j[body::kLeftShoulder];
+  };
+  auto pelvis = [&](const body::BodyParams& p) { return model.pose(p).joints[0]; };
+  EXPECT_NEAR(angle_between_deg(arm(given), arm(s.truth)), 10, 1.5);  // what is to be found
+  EXPECT_LE(angle_between_deg(arm(r.params), arm(s.truth)), 2.0);
+  EXPECT_LE((pelvis(r.params) - pelvis(s.truth)).norm().item<double>(), 0.005);
+  EXPECT_LT(r.silhouette_refined_px, r.silhouette_given_px);
+  EXPECT_LT(r.loss_refined, r.loss_given);
+  EXPECT_LE(r.self_intersections_refined, r.self_intersections_given);
+}
+
+TEST(BodyRefinement, LeavesAnUnobservedJointWhereItWas) {
+  Subject& s = subject();
+  const auto& model = s.rig->coarse;
+  // The left hand inside a mitten: in every view the hand's box is garment, never skin.
+  std::vector<recon::View> views = s.data.train;
+  const auto weights = model.skinning_weights();
+  const auto hand = (weights.slice(1, body::kLeftHandFirst, body::kLeftHandFirst + 15).sum(1) +
+                     weights.select(1, body::kLeftWrist)) > 0.5;
+  const auto hand_points = model.pose(s.truth).vertices.index_select(0, hand.nonzero().view(-1));
+  for (auto& v : views) {
+    v.mask = v.mask.clone();
+    double x0 = 1e9, y0 = 1e9, x1 = -1e9, y1 = -1e9;
+    for (std::int64_t i = 0; i < hand_points.size(0); ++i) {
+      const auto p =
+          v.camera.project({hand_points[i][0].item<double>(), hand_points[i][1].item<double>(),
+                            hand_points[i][2].item<double>()});
+      x0 = std::min(x0, p.x), x1 = std::max(x1, p.x), y0 = std::min(y0, p.y),
+      y1 = std::max(y1, p.y);
+    }
+    const int pad = 6;
+    v.mask.slice(0, std::max(0, int(y0) - pad), std::min(v.camera.height, int(y1) + pad + 1))
+        .slice(1, std::max(0, int(x0) - pad), std::min(v.camera.width, int(x1) + pad + 1))
+        .fill_(kOuter);
+  }
+  const body::BodyParams given =
+      rotated_joint(s.truth, body::kLeftWrist, at::tensor({1.f, 0.f, 0.f}), 15 * kDeg);
+  const recon::BodyRefinement r = recon::refine_body(views, model, given, recon::Stage1Config());
+  auto wrist = [](const body::BodyParams& p) {
+    return p.body_pose.narrow(0, 3 * (body::kLeftWrist - 1), 3);
+  };
+  EXPECT_LE((wrist(r.params) - wrist(given)).norm().item<double>() / kDeg, 1.0);
+}
+
+TEST(BodyRefinement, OffKeepsTheGivenFitAndWritesNoSecondBody) {
+  Subject& s = subject();
+  test::TempDir out("dama_body_fit_off");
+  recon::ReconstructOptions o;
+  o.data = s.dir.path();
+  o.out = out / "avatar";
+  o.config = recon::preset_config("test");
+  o.config.stage1.refine_body = false;
+  o.config.stage1.iterations = 2;
+  o.config.stage3.iterations_per_layer = 1;
+  o.config.stage3.joint_iterations = 1;
+  recon::reconstruct(o);
+  const auto a = avatar::load_avatar(o.out);
+  EXPECT_FALSE(a.body.given_params.has_value());
+  EXPECT_FALSE(fs::exists(o.out / "body_given.npz"));
+  const auto given = body::read_body_params_npz(s.dataset.body_params_path());
+  EXPECT_TRUE(at::equal(a.body.params.body_pose, given.body_pose));
+  EXPECT_TRUE(at::equal(a.body.params.transl, given.transl));
+
+  o.out = out / "refined";
+  o.config.stage1.refine_body = true;
+  recon::reconstruct(o);
+  const auto b = avatar::load_avatar(o.out);
+  ASSERT_TRUE(b.body.given_params.has_value());
+  EXPECT_TRUE(at::equal(b.body.given_params->body_pose, given.body_pose));
+}
