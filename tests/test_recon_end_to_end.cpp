@@ -58,7 +58,8 @@ struct Pipeline {
 void expect_complete_avatar_with_lifted_labels(const Pipeline& p) {
   for (const char* f :
        {"avatar.json", "config.json", "body.npz", "summary.json", "export/posed/full.ply",
-        "export/canonical/full.ply", "renders/test_000_full.png", "face_labels.npz"}) {
+        "export/canonical/full.ply", "renders/test_000_full.png", "face_labels.npz",
+        "body_given.npz"}) {
     EXPECT_TRUE(fs::exists(p.avatar / f)) << f;
   }
   const Json summary = read_json(p.avatar / "summary.json");
@@ -88,6 +89,9 @@ void expect_no_penetration(const Pipeline& p) {
   // Garments start at the visual hull and end near their surface, not glued to the body.
   EXPECT_LT(m.at("garment_offset_error").at("median_abs_mm").get<double>(), 8.0);
   EXPECT_TRUE(fs::exists(p.avatar / "offset_error.png"));
+  // The data's fit is exact; refining it must not make it worse than a few millimetres.
+  EXPECT_LT(m.at("body_error").at("given").at("joint_mm").get<double>(), 0.01);
+  EXPECT_LT(m.at("body_error").at("refined").at("joint_mm").get<double>(), 6.0);
 }
 
 // Removing any garment leaves skin, not background, inside the body's silhouette (eroded by a
