@@ -56,10 +56,9 @@ struct Pipeline {
 };
 
 void expect_complete_avatar_with_lifted_labels(const Pipeline& p) {
-  for (const char* f :
-       {"avatar.json", "config.json", "body.npz", "summary.json", "export/posed/full.ply",
-        "export/canonical/full.ply", "renders/test_000_full.png", "face_labels.npz",
-        "body_given.npz"}) {
+  for (const char* f : {"avatar.json", "config.json", "body.npz", "summary.json",
+                        "export/posed/full.ply", "export/canonical/full.ply",
+                        "renders/test_000_full.png", "face_labels.npz", "body_given.npz"}) {
     EXPECT_TRUE(fs::exists(p.avatar / f)) << f;
   }
   const Json summary = read_json(p.avatar / "summary.json");
