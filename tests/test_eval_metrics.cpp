@@ -3,6 +3,7 @@
 
 #include <cmath>
 
+#include "dama/core/error.h"
 #include "dama/eval/metrics.h"
 #include "dama/geometry/primitives.h"
 
@@ -81,4 +82,22 @@ TEST(Metrics, SegmentationScoresOfKnownOverlaps) {
   EXPECT_NEAR(iou[2], 0.5, 1e-12);
   EXPECT_TRUE(std::isnan(iou[0]) || iou[0] >= 0);  // background is not part of the means
   EXPECT_THROW(c.add(pred, truth.slice(0, 0, 2)), std::exception);
+}
+
+TEST(Metrics, SilhouetteErrorSplitsTheErrorByDistanceToTheTrueOutline) {
+  // 12×12 image, foreground rows/cols 3..8; band_px 1 → the band is rows/cols 2..9 minus 4..7.
+  auto fg = torch::zeros({12, 12}, torch::kBool);
+  fg.slice(0, 3, 9).slice(1, 3, 9).fill_(true);
+  const auto truth = torch::full({12, 12, 3}, 0.5f);
+  auto image = truth.clone();
+  image[2][5].fill_(0.5f + 0.2f);  // true background, next to the outline: in the band
+  image[5][5].fill_(0.5f + 0.1f);  // deep inside: outside the band
+  eval::SilhouetteError s(1);
+  s.add(image, truth, fg);
+  const double band_se = 0.2 * 0.2, inside_se = 0.1 * 0.1;
+  EXPECT_NEAR(s.band_share(), band_se / (band_se + inside_se), 1e-6);
+  EXPECT_NEAR(s.background_share(), band_se / (band_se + inside_se), 1e-6);
+  const int band_pixels = 8 * 8 - 4 * 4;
+  EXPECT_NEAR(s.psnr_outside_band(), 10 * std::log10((144.0 - band_pixels) / inside_se), 1e-4);
+  EXPECT_THROW(s.add(image, truth, fg.slice(0, 0, 6)), Error);
 }

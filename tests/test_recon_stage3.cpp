@@ -92,6 +92,7 @@ recon::TrainingData render_scene(const model::PosedRig& rig, const geometry::Tri
 struct Fit {
   avatar::LayeredAvatar avatar;
   double garment_median_mm = 0;
+  double train_l1 = 0;  // mean |render − image| over the training views
 };
 
 Fit fit(const recon::Stage3Config& cfg) {
@@ -120,8 +121,14 @@ Fit fit(const recon::Stage3Config& cfg) {
   const auto e = eval::offset_error(out.avatar.layers[upper].gaussians, rig.surface, truth);
   EXPECT_GT(e.measured, e.gaussians * 9 / 10);
   out.garment_median_mm = e.median_abs_mm;
-  std::printf("garment offset error median %.2f mm, p90 %.2f mm (height %.1f, truth %.1f)\n",
-              e.median_abs_mm, e.p90_abs_mm, e.median_height_mm, e.median_truth_mm);
+  for (const auto& v : data.train) {
+    const auto r = avatar::render_avatar(out.avatar, rig.surface, v.camera);
+    out.train_l1 += (r.rgb - v.rgb).abs().mean().item<double>() / data.train.size();
+  }
+  std::printf(
+      "garment offset error median %.2f mm, p90 %.2f mm (height %.1f, truth %.1f); training-view "
+      "L1 %.5f\n",
+      e.median_abs_mm, e.p90_abs_mm, e.median_height_mm, e.median_truth_mm, out.train_l1);
   return out;
 }
 
@@ -151,6 +158,14 @@ TEST(Stage3, GarmentReachesItsSurfaceAndLeavesNoHoleWhenRemoved) {
   const Fit f = fit(cfg);
   EXPECT_LE(f.garment_median_mm, 3.0);
   EXPECT_EQ(holes_without(f.avatar, "upper"), 0);
+}
+
+TEST(Stage3, JointColoursLowerTheColourErrorOfTheComposite) {
+  recon::Stage3Config cfg = recon::preset_config("test").stage3;
+  const Fit with = fit(cfg);
+  cfg.joint_colors = false;
+  const Fit without = fit(cfg);
+  EXPECT_LT(with.train_l1, 0.97 * without.train_l1);
 }
 
 TEST(Stage3, WithoutTheRecipeTheGarmentStaysOnTheBodyAndRemovingItLeavesAHole) {

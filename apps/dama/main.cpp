@@ -1,9 +1,11 @@
 // dama: the command-line tool. Global options, error reporting and exit codes live here;
 // each subcommand is one cmd_<name>.cpp file.
 #include <ATen/Parallel.h>
+#include <c10/util/Exception.h>
 
 #include <algorithm>
 #include <iostream>
+#include <string>
 #include <thread>
 
 #include "command.h"
@@ -19,6 +21,17 @@ std::vector<Command>& registry() {
 
 }  // namespace dama::cli
 
+namespace {
+
+// CLI11's messages may span lines; dama's errors are one line.
+std::string one_line(std::string message) {
+  std::replace(message.begin(), message.end(), '\n', ' ');
+  while (!message.empty() && message.back() == ' ') message.pop_back();
+  return message;
+}
+
+}  // namespace
+
 int main(int argc, char** argv) {
   CLI::App app{"dama: layered, body-anchored 2D Gaussian avatars (DAMA)"};
   app.require_subcommand(1);
@@ -26,7 +39,7 @@ int main(int argc, char** argv) {
   bool quiet = false;
   bool verbose = false;
   app.add_option("--threads", threads, "worker threads (default: all cores)")
-      ->check(CLI::PositiveNumber);
+      ->check(CLI::Range(1, 1024));
   app.add_flag("-q,--quiet", quiet, "print nothing but errors");
   app.add_flag("-v,--verbose", verbose, "print more detail");
   app.set_version_flag("--version", "dama 0.1.0");
@@ -36,6 +49,7 @@ int main(int argc, char** argv) {
             [](const auto& a, const auto& b) { return a.name < b.name; });
   for (const auto& command : commands) {
     CLI::App* sub = app.add_subcommand(command.name, command.summary);
+    sub->fallthrough();  // the global options are accepted after the subcommand too
     command.setup(*sub);
   }
   app.parse_complete_callback([&] {
@@ -48,10 +62,15 @@ int main(int argc, char** argv) {
   try {
     app.parse(argc, argv);
   } catch (const CLI::ParseError& e) {
-    return app.exit(e) == 0 ? 0 : 2;
+    if (e.get_exit_code() == 0) return app.exit(e);  // --help, --version
+    std::cerr << "dama: error: " << one_line(e.what()) << '\n';
+    return 2;
   } catch (const dama::Error& e) {
     std::cerr << "dama: error: " << e.what() << '\n';
     return 2;
+  } catch (const c10::Error& e) {  // without libtorch's backtrace
+    std::cerr << "dama: internal error: " << one_line(e.what_without_backtrace()) << '\n';
+    return 1;
   } catch (const std::exception& e) {
     std::cerr << "dama: internal error: " << e.what() << '\n';
     return 1;

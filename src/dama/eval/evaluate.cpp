@@ -166,7 +166,12 @@ EvalResult evaluate(const avatar::LayeredAvatar& avatar, const fs::path& data,
     psnr_sum += psnr(render.rgb, truth);
     ssim_sum += losses::ssim(render.rgb, truth).item<double>();
     if (lpips) lpips_sum += (*lpips)(render.rgb, truth);
-    if (!dataset.views[v].mask.empty()) confusion.add(render.labels, dataset.load_mask(v));
+    if (!dataset.views[v].mask.empty()) {
+      const at::Tensor mask = dataset.load_mask(v);
+      confusion.add(render.labels, mask);
+      if (!r.silhouette) r.silhouette.emplace();
+      r.silhouette->add(render.rgb, truth, mask > 0);
+    }
     if (!o.renders_dir.empty()) {
       io::write_png(fs::path(o.renders_dir) / (cam.name + "_rgb.png"), render.rgb);
       io::write_label_png(fs::path(o.renders_dir) / (cam.name + "_labels.png"), render.labels);
@@ -261,6 +266,12 @@ Json to_json(const EvalResult& r) {
       {"body_error", {{"given", body_json(r.body_given)}, {"refined", body_json(r.body_refined)}}},
       {"psnr", r.psnr},
       {"ssim", r.ssim},
+      {"silhouette_error",
+       r.silhouette ? Json{{"band_px", r.silhouette->band_px()},
+                           {"band_share_percent", 100 * r.silhouette->band_share()},
+                           {"background_share_percent", 100 * r.silhouette->background_share()},
+                           {"psnr_outside_band", r.silhouette->psnr_outside_band()}}
+                    : Json()},
       {"lpips", r.lpips ? Json(*r.lpips) : Json("n/a (no LPIPS weights)")},
       {"chamfer", chamfer_json(r.chamfer)},
       {"penetration_paper", to_json(r.penetration_paper)},
@@ -285,8 +296,15 @@ std::string to_markdown(const EvalResult& r) {
       << (r.chamfer ? fmt(r.chamfer->mean_mm, 2) : std::string("n/a (no gt/)")) << " | "
       << fmt(r.penetration_paper.rate_percent, 2) << " | " << fmt(r.penetration_paper.depth_mm, 2)
       << " | " << fmt(r.penetration_exact.rate_percent, 2) << " | " << fmt(r.miou, 4) << " | "
-      << fmt(r.macc, 4) << " | " << fmt(r.mf1, 4) << " |\n\n"
-      << "| layer | Gaussians | CD (mm) ↓ | below a lower layer (%) ↓ | offset error median / p90 "
+      << fmt(r.macc, 4) << " | " << fmt(r.mf1, 4) << " |\n\n";
+  if (r.silhouette) {
+    out << "Squared image error within " << r.silhouette->band_px()
+        << " px of the true silhouette: " << fmt(100 * r.silhouette->band_share(), 1)
+        << " % (on true-background pixels: " << fmt(100 * r.silhouette->background_share(), 1)
+        << " %); PSNR outside that band " << fmt(r.silhouette->psnr_outside_band(), 2)
+        << " dB.\n\n";
+  }
+  out << "| layer | Gaussians | CD (mm) ↓ | below a lower layer (%) ↓ | offset error median / p90 "
          "(mm) ↓ | height / true height, median (mm) |\n| --- | ---: | ---: | ---: | ---: | ---: "
          "|\n";
   for (const auto& [name, m] : r.layers) {

@@ -32,6 +32,8 @@ struct LayerMetrics {
 struct EvalResult {
   int test_views = 0;
   double psnr = 0, ssim = 0;
+  // Where the image error lies: near the true silhouette or not (views with a mask).
+  std::optional<SilhouetteError> silhouette;
   std::optional<double> lpips;           // only with EvalOptions::lpips_model
   std::optional<ChamferResult> chamfer;  // all Gaussians vs gt/samples_full.ply
   PenetrationResult penetration_paper, penetration_exact;

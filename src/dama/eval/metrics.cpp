@@ -2,6 +2,7 @@
 
 #include <ATen/ATen.h>
 
+#include <algorithm>
 #include <cmath>
 #include <limits>
 
@@ -16,6 +17,39 @@ double psnr(const at::Tensor& image, const at::Tensor& reference) {
   require(image.sizes() == reference.sizes(), "psnr", "images differ in size");
   const double mse =
       (image.to(at::kDouble) - reference.to(at::kDouble)).pow(2).mean().item<double>();
+  return mse > 0 ? 10.0 * std::log10(1.0 / mse) : std::numeric_limits<double>::infinity();
+}
+
+void SilhouetteError::add(const at::Tensor& image, const at::Tensor& reference,
+                          const at::Tensor& foreground) {
+  require(image.sizes() == reference.sizes() && image.dim() == 3, "silhouette error",
+          "images differ in size");
+  require(foreground.dim() == 2 && foreground.size(0) == image.size(0) &&
+              foreground.size(1) == image.size(1),
+          "silhouette error", "mask and image differ in size");
+  const auto se = (image.to(at::kDouble) - reference.to(at::kDouble)).pow(2).mean(2);  // (H,W)
+  const auto fg = foreground.to(at::kFloat).view({1, 1, foreground.size(0), foreground.size(1)});
+  const int k = 2 * band_px_ + 1;
+  const auto any_fg = at::max_pool2d(fg, {k, k}, {1, 1}, {band_px_, band_px_}).squeeze() > 0.5;
+  const auto all_fg = -at::max_pool2d(-fg, {k, k}, {1, 1}, {band_px_, band_px_}).squeeze() > 0.5;
+  const auto band = any_fg.logical_and(all_fg.logical_not());
+  total_ += se.sum().item<double>();
+  band_ += se.masked_select(band).sum().item<double>();
+  background_ += se.masked_select(foreground.logical_not()).sum().item<double>();
+  pixels_ += se.numel();
+  band_pixels_ += band.sum().item<std::int64_t>();
+}
+
+double SilhouetteError::band_share() const {
+  return total_ > 0 ? band_ / total_ : 0;
+}
+
+double SilhouetteError::background_share() const {
+  return total_ > 0 ? background_ / total_ : 0;
+}
+
+double SilhouetteError::psnr_outside_band() const {
+  const double mse = (total_ - band_) / std::max<std::int64_t>(1, pixels_ - band_pixels_);
   return mse > 0 ? 10.0 * std::log10(1.0 / mse) : std::numeric_limits<double>::infinity();
 }
 

@@ -10,6 +10,26 @@ namespace dama::eval {
 // PSNR in dB of images (H,W,3) in [0,1] (optionally only where mask (H,W) is true).
 double psnr(const at::Tensor& image, const at::Tensor& reference);
 
+// Where the squared image error lies relative to the true silhouette: pixels within `band_px`
+// of a foreground/background change of the mask (a (2·band_px+1)² neighbourhood holding both),
+// and the true-background pixels (the render spills over the silhouette). Accumulated over
+// images; shares of the pooled squared error.
+class SilhouetteError {
+ public:
+  explicit SilhouetteError(int band_px = 2) : band_px_(band_px) {}
+  // image, reference: (H,W,3) in [0,1]; foreground: (H,W) bool, the true silhouette.
+  void add(const at::Tensor& image, const at::Tensor& reference, const at::Tensor& foreground);
+  int band_px() const { return band_px_; }
+  double band_share() const;         // of the squared error, within the band
+  double background_share() const;   // of the squared error, on true-background pixels
+  double psnr_outside_band() const;  // PSNR over the pixels outside the band
+
+ private:
+  int band_px_;
+  double total_ = 0, band_ = 0, background_ = 0;
+  std::int64_t pixels_ = 0, band_pixels_ = 0;
+};
+
 struct ChamferResult {
   double mean_mm = 0;    // (a→b + b→a) / 2
   double a_to_b_mm = 0;  // mean distance from each point of a to its nearest in b

@@ -73,6 +73,7 @@ struct Stage3Config {  // per-layer geometry + appearance, then joint refinement
   bool distance_on_surface = true;     // L_d on the anchor point Σ b v (not the lifted mean)
   bool hair_priors = false;            // L_d and L_r for hair too (authors: no)
   bool joint_rotations = true;         // the joint step also optimises rotations (authors: yes)
+  bool joint_colors = true;            // … and every fitted layer's colours (authors: no)
   bool optimise_opacity = true;    // per-layer opacities (authors: fixed 0.999); soft silhouettes
   double initial_opacity = 0.999;  // of every fitted layer's Gaussians
 };

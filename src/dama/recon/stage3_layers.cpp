@@ -232,6 +232,10 @@ void refine_jointly(const StageContext& ctx, const Stage3Config& cfg,
     if (cfg.joint_rotations) groups.push_back({prefix + "rot_rel", &l.g.rot_rel, cfg.lr_rotation});
   }
   if (groups.empty()) return;
+  if (cfg.joint_colors) {
+    for (auto& l : layers)
+      groups.push_back({label_name(l.label) + "_color", &l.g.features, cfg.lr_color, true});
+  }
   if (ctx.checkpoints->restore_finished("stage3_joint", named_tensors(groups))) return;
   StageOptimizer opt(groups, cfg.joint_iterations);
   const int start = ctx.checkpoints->restore("stage3_joint", opt);
@@ -239,11 +243,10 @@ void refine_jointly(const StageContext& ctx, const Stage3Config& cfg,
   std::vector<const LayerState*> drawn;
   for (const auto& l : layers) drawn.push_back(&l);
   for (const auto& l : fixed) drawn.push_back(&l);
-  std::vector<at::Tensor> features;
+  std::vector<at::Tensor> onehots;
   for (const auto* l : drawn) {
-    const auto onehot =
-        at::one_hot(at::full({l->g.size()}, l->label - 1, at::kLong), kClasses).to(at::kFloat);
-    features.push_back(at::cat({l->g.features.detach(), onehot}, 1));
+    onehots.push_back(
+        at::one_hot(at::full({l->g.size()}, l->label - 1, at::kLong), kClasses).to(at::kFloat));
   }
   ProgressBar bar("stage 3: joint refinement", cfg.joint_iterations);
   for (int it = start; it < cfg.joint_iterations; ++it) {
@@ -252,7 +255,11 @@ void refine_jointly(const StageContext& ctx, const Stage3Config& cfg,
         ctx.data->train[rng.integer(0, static_cast<std::int64_t>(ctx.data->train.size()) - 1)];
     const auto bg = random_vector(rng, 3);
     std::vector<model::GaussianGeometry> parts;
-    for (const auto* l : drawn) parts.push_back(model::to_world(l->g, surface));
+    std::vector<at::Tensor> features;
+    for (std::size_t i = 0; i < drawn.size(); ++i) {
+      parts.push_back(model::to_world(drawn[i]->g, surface));
+      features.push_back(at::cat({drawn[i]->g.features, onehots[i]}, 1));
+    }
     render::RasterSettings rs;
     rs.background = at::cat({bg, at::zeros({kClasses})});
     const auto r = render::rasterize(make_splats(parts, features), view.camera, rs);
