@@ -46,8 +46,8 @@ void expect_one_line_error(const Outcome& o, const std::string& mentions) {
 
 TEST(Cli, GlobalOptionsAreAcceptedAfterTheSubcommand) {
   const auto missing = (fs::temp_directory_path() / "dama_no_such_dataset").string();
-  for (const std::string& global : {"--quiet", "--verbose", "--threads 1", "-q"}) {
-    const auto o = run("info " + missing + " " + global);
+  for (const char* global : {"--quiet", "--verbose", "--threads 1", "-q"}) {
+    const auto o = run("info " + missing + " " + std::string(global));
     expect_one_line_error(o, "dama_no_such_dataset");
     EXPECT_EQ(o.output.find("not expected"), std::string::npos) << global << ": " << o.output;
   }
