@@ -34,7 +34,59 @@ std::vector<body::BodyParams> elbow_bend(int frames) {
   return out;
 }
 
+// From the rest pose to `frames` poses that press body parts together: the thighs rotated
+// towards each other (hip adduction) and the arms brought down against the torso.
+std::vector<body::BodyParams> press_together(int frames, float hip, float shoulder) {
+  std::vector<body::BodyParams> out;
+  for (int i = 0; i < frames; ++i) {
+    body::BodyParams p;
+    const float t = static_cast<float>(i) / static_cast<float>(frames - 1);
+    auto pose = p.body_pose.view({21, 3});
+    pose[0][2] = -hip * t;        // left hip (joint 1)
+    pose[1][2] = hip * t;         // right hip (joint 2)
+    pose[15][2] = -shoulder * t;  // left shoulder (joint 16)
+    pose[16][2] = shoulder * t;   // right shoulder (joint 17)
+    out.push_back(p);
+  }
+  return out;
+}
+
 }  // namespace
+
+TEST(Animate, PosesThatPressBodyPartsTogetherKeepGaussiansOutOfTheBody) {
+  const auto a = dressed_avatar({"skin", "lower", "upper"});
+  const auto seq =
+      animate::make_pose_sequence(press_together(4, 0.06f, 1.2f), 30, a.body.params, "press");
+  std::int64_t inside_as_is = 0, inside_kept_clear = 0, lowered = 0;
+  for (std::size_t i = 0; i < seq.frames.size(); ++i) {
+    SCOPED_TRACE("frame " + std::to_string(i));
+    const model::PosedRig posed = model::pose_rig(small_rig(), seq.frames[i]);
+    const eval::PoseCheck raw = eval::check_pose(a, small_rig(), posed);
+    inside_as_is += raw.body_exact.penetrating + raw.body_paper.penetrating;
+    const animate::PosedAvatar frame = animate::pose_avatar(a, posed);
+    lowered += frame.lowered;
+    const eval::PoseCheck c = eval::check_pose(frame.avatar, small_rig(), posed);
+    inside_kept_clear += c.body_exact.penetrating + c.body_paper.penetrating;
+    EXPECT_DOUBLE_EQ(c.worst_layer_offset_violation(), 0.0);
+    // Nothing moves in a pose where nothing is pressed in.
+    if (frame.lowered == 0) {
+      for (std::size_t l = 0; l < a.layers.size(); ++l) {
+        EXPECT_TRUE(torch::equal(frame.avatar.layers[l].gaussians.offset_raw,
+                                 a.layers[l].gaussians.offset_raw));
+      }
+    }
+  }
+  std::printf(
+      "Gaussians inside (both readings, all frames) as is: %lld, kept clear: %lld; "
+      "lowered: %lld\n",
+      static_cast<long long>(inside_as_is), static_cast<long long>(inside_kept_clear),
+      static_cast<long long>(lowered));
+  // These poses press Gaussians into the body when nothing is lowered; lowering removes about half.
+  // What remains is a garment Gaussian whose stacking base (the skin's offset, δ_min included)
+  // already reaches into the other thigh: stacking on positive offsets cannot go below it.
+  EXPECT_GT(inside_as_is, 10);
+  EXPECT_LT(inside_kept_clear, inside_as_is * 6 / 10);
+}
 
 TEST(Animate, ElbowBendKeepsEveryLayerOutsideTheBodyAndInOrder) {
   const auto a = dressed_avatar();

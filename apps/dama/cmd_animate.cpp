@@ -16,7 +16,7 @@ struct Args {
                                            body_model;
   double fps = 0, azimuth = 0, elevation = 10, fov = 40, orbit = 0;
   int res = 512;
-  bool ply = false, no_video = false, resume = false;
+  bool ply = false, no_video = false, resume = false, no_clearance = false;
 };
 
 std::vector<dama::geometry::Camera> dataset_camera(const Args& a) {
@@ -53,6 +53,9 @@ void setup(CLI::App& cmd) {
   cmd.add_flag("--ply", args->ply, "also write each frame's splats (splats/frame_NNNNN/)");
   cmd.add_flag("--no-video", args->no_video, "do not encode animation.mp4");
   cmd.add_flag("--resume", args->resume, "keep frames already written in --out");
+  cmd.add_flag("--no-clearance", args->no_clearance,
+               "leave Gaussians that a pose presses into another body part where they are "
+               "(default: lowered along their rays, per frame)");
   cmd.callback([args] {
     const auto avatar = dama::avatar::load_avatar(args->avatar);
     dama::avatar::BodyReference body = avatar.body;
@@ -76,6 +79,7 @@ void setup(CLI::App& cmd) {
     o.write_splats = args->ply;
     o.video = !args->no_video;
     o.resume = args->resume;
+    o.keep_clear = !args->no_clearance;
     const auto r = dama::animate::animate(avatar, rig, seq, o);
     dama::log_info(r.frames.size(), " frames in ", args->out, "; worst frame: body penetration ",
                    r.worst_body_paper, " % (paper metric), ", r.worst_body_exact,

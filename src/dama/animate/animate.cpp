@@ -23,12 +23,14 @@ std::string frame_stem(std::size_t i) {
   return buf;
 }
 
-FrameReport frame_report(std::int64_t source_frame, const eval::PoseCheck& c) {
+FrameReport frame_report(std::int64_t source_frame, const eval::PoseCheck& c,
+                         std::int64_t lowered) {
   return {source_frame,
           c.body_paper.rate_percent,
           c.body_exact.rate_percent,
           c.worst_layer_offset_violation(),
           c.worst_layer_height_violation(),
+          lowered,
           eval::to_json(c)};
 }
 
@@ -38,6 +40,7 @@ Json frame_json(const FrameReport& f) {
           {"body_penetration_exact_percent", f.body_exact},
           {"worst_layer_offset_violation_percent", f.layer_offset},
           {"worst_layer_height_violation_percent", f.layer_height},
+          {"lowered_gaussians", f.lowered},
           {"detail", f.detail}};
 }
 
@@ -48,6 +51,7 @@ FrameReport frame_from_json(const Json& j, const std::string& src) {
   f.body_exact = json_get<double>(j, "body_penetration_exact_percent", src);
   f.layer_offset = json_get<double>(j, "worst_layer_offset_violation_percent", src);
   f.layer_height = json_get<double>(j, "worst_layer_height_violation_percent", src);
+  f.lowered = json_get_or<std::int64_t>(j, "lowered_gaussians", 0, src);
   f.detail = json_get_or<Json>(j, "detail", Json::object(), src);
   return f;
 }
@@ -83,9 +87,17 @@ std::string encode_video(const fs::path& out, double fps, std::string& note) {
 
 }  // namespace
 
+PosedAvatar pose_avatar(const avatar::LayeredAvatar& avatar, const model::PosedRig& posed,
+                        bool keep_clear) {
+  PosedAvatar out{avatar, 0};
+  if (keep_clear) out.lowered = avatar::keep_clear_of_the_body(out.avatar, posed);
+  return out;
+}
+
 eval::PoseCheck check_avatar_pose(const avatar::LayeredAvatar& avatar, const model::BodyRig& rig,
                                   const body::BodyParams& params) {
-  return eval::check_pose(avatar, rig, model::pose_rig(rig, params));
+  const model::PosedRig posed = model::pose_rig(rig, params);
+  return eval::check_pose(pose_avatar(avatar, posed).avatar, rig, posed);
 }
 
 AnimationReport animate(const avatar::LayeredAvatar& avatar, const model::BodyRig& rig,
@@ -114,7 +126,9 @@ AnimationReport animate(const avatar::LayeredAvatar& avatar, const model::BodyRi
       continue;
     }
     const model::PosedRig posed = model::pose_rig(rig, seq.frames[i]);
-    const FrameReport f = frame_report(seq.frame_ids[i], eval::check_pose(avatar, rig, posed));
+    const PosedAvatar frame = pose_avatar(avatar, posed, o.keep_clear);
+    const FrameReport f =
+        frame_report(seq.frame_ids[i], eval::check_pose(frame.avatar, rig, posed), frame.lowered);
     geometry::Camera cam;
     if (!o.camera.fixed.empty()) {
       cam = o.camera.fixed[0];
@@ -125,9 +139,9 @@ AnimationReport animate(const avatar::LayeredAvatar& avatar, const model::BodyRi
       cam = avatar::framing_camera(first + (centre(posed.coarse_vertices) - first_centre), view,
                                    frame_stem(i) + ".png");
     }
-    io::write_png(png, avatar::render_avatar(avatar, posed.surface, cam).rgb);
+    io::write_png(png, avatar::render_avatar(frame.avatar, posed.surface, cam).rgb);
     if (o.write_splats) {
-      avatar::export_splats(avatar, posed.surface, o.out / "splats" / frame_stem(i));
+      avatar::export_splats(frame.avatar, posed.surface, o.out / "splats" / frame_stem(i));
     }
     write_json(check_path, frame_json(f));
     report.frames.push_back(f);

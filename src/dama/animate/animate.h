@@ -29,12 +29,14 @@ struct AnimateOptions {
   bool write_splats = false;  // splats/frame_NNNNN.ply
   bool video = true;          // animation.mp4 through ffmpeg when it is on the PATH
   bool resume = false;        // skip frames whose PNG and check are already written
+  bool keep_clear = true;     // lower, per frame, what a pose presses into another body part
 };
 
 struct FrameReport {  // NOLINT(bugprone-exception-escape): Json() allocates
   std::int64_t source_frame = 0;
   double body_paper = 0, body_exact = 0;      // % of Gaussians inside the body
   double layer_offset = 0, layer_height = 0;  // worst layer, % (see eval::LayerOrderCheck)
+  std::int64_t lowered = 0;                   // Gaussians lowered to keep them out of the body
   Json detail;                                // eval::to_json(PoseCheck)
 };
 
@@ -46,7 +48,19 @@ struct AnimationReport {
   double worst_body_paper = 0, worst_body_exact = 0, worst_layer_offset = 0, worst_layer_height = 0;
 };
 
-// Checks one pose without rendering: the avatar posed by `params` (tests, transfer reports).
+// The avatar as one pose shows it: where the pose presses a Gaussian into another body part (legs
+// closing, an arm against the torso), that Gaussian is lowered along its own ray until it is
+// outside (avatar::keep_clear_of_the_body; `keep_clear` false: the avatar as it is). Offsets are
+// otherwise the avatar's own; the input is not modified.
+struct PosedAvatar {
+  avatar::LayeredAvatar avatar;
+  std::int64_t lowered = 0;
+};
+PosedAvatar pose_avatar(const avatar::LayeredAvatar& avatar, const model::PosedRig& posed,
+                        bool keep_clear = true);
+
+// Checks one pose without rendering: the avatar posed by `params`, kept clear of the body as
+// animate() does (tests, transfer reports).
 eval::PoseCheck check_avatar_pose(const avatar::LayeredAvatar& avatar, const model::BodyRig& rig,
                                   const body::BodyParams& params);
 

@@ -8,6 +8,7 @@
 #include "dama/body/smplx.h"
 #include "dama/core/labels.h"
 #include "dama/io/npz.h"
+#include "dama/model/clearance.h"
 
 namespace fs = std::filesystem;
 
@@ -190,6 +191,38 @@ void restack(LayeredAvatar& avatar, const model::AnchorSurface& surface, double 
     model::raise_face_maximum(top, g.face_id, total);
     covered.index_fill_(0, g.face_id, 1.f);
   }
+}
+
+std::int64_t keep_clear_of_the_body(LayeredAvatar& avatar, const model::PosedRig& posed,
+                                    int rounds) {
+  std::int64_t total = 0;
+  for (int round = 0; round < rounds; ++round) {
+    std::int64_t lowered = 0;
+    for (auto& l : avatar.layers) {
+      lowered += model::lower_into_clearance(l.gaussians, posed.surface, posed.coarse_vertices,
+                                             posed.coarse_faces);
+    }
+    if (lowered == 0) return total;
+    total += lowered;
+    restack(avatar, posed.surface);
+  }
+  // What is still inside sits on a stack that the layers below hold up (a garment over a skin
+  // that is itself clear): compress the whole stack on those faces.
+  const auto& s = posed.surface;
+  for (int round = 0; round < 2 * rounds; ++round) {
+    auto pressed = at::zeros({s.faces.size(0)}, at::kBool);
+    for (const auto& l : avatar.layers) {
+      const auto& g = l.gaussians;
+      if (g.size() == 0) continue;
+      const auto inside = model::body_clearance(model::means(g, s), posed.coarse_vertices,
+                                                posed.coarse_faces) < model::kClearanceMargin;
+      pressed.index_fill_(0, g.face_id.masked_select(inside), true);
+    }
+    if (!pressed.any().item<bool>()) break;
+    for (auto& l : avatar.layers) total += model::halve_offsets_on_faces(l.gaussians, pressed);
+    restack(avatar, s);
+  }
+  return total;
 }
 
 AvatarSplats avatar_splats(const LayeredAvatar& avatar, const model::AnchorSurface& surface,

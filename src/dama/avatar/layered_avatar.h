@@ -66,6 +66,14 @@ model::BodyRig make_rig(const BodyReference& body, const std::string& source);
 // apart).
 void restack(LayeredAvatar& avatar, const model::AnchorSurface& surface, double gap = 0);
 
+// Lowers the Gaussians that their offsets carry into another body part of the posed body (one
+// inner thigh's garment into the other thigh, a sleeve pressed into the torso) along their own
+// rays until they are outside under both penetration readings (model::lower_into_clearance),
+// restacking after each round so that the layers above follow, up to `rounds` rounds. An avatar
+// with nothing inside is left untouched. Returns how many Gaussians were lowered. In place.
+std::int64_t keep_clear_of_the_body(LayeredAvatar& avatar, const model::PosedRig& posed,
+                                    int rounds = 4);
+
 // Every layer's world splats concatenated in stacking order; layer_of: (N) int64 layer index.
 struct AvatarSplats {
   model::GaussianGeometry geometry;

@@ -42,4 +42,15 @@ std::int64_t lower_into_clearance(AnchoredGaussians& g, const AnchorSurface& s,
   return lowered;
 }
 
+std::int64_t halve_offsets_on_faces(AnchoredGaussians& g, const at::Tensor& faces) {
+  at::NoGradGuard no_grad;
+  if (g.size() == 0 || g.mean_param != MeanParam::kPositive) return 0;
+  const auto idx = faces.index_select(0, g.face_id).nonzero().view(-1);
+  if (idx.numel() == 0) return 0;
+  const auto free = at::softplus(g.offset_raw.index_select(0, idx));
+  g.offset_raw =
+      g.offset_raw.detach().index_copy(0, idx, at::log(at::expm1(0.5 * free)).clamp_min(-10.f));
+  return idx.numel();
+}
+
 }  // namespace dama::model

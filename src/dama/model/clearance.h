@@ -15,12 +15,19 @@ namespace dama::model {
 at::Tensor body_clearance(const at::Tensor& points, const at::Tensor& coarse_vertices,
                           const at::Tensor& coarse_faces);
 
+// Clearance below which a Gaussian counts as inside (20 µm, as δ_min's margin).
+constexpr double kClearanceMargin = 2e-5;
+
 // Positive offsets: halves the free part of the offset (above δ_min and the stacking base) of
 // every Gaussian whose clearance is below `margin`, up to `rounds` times, then drops it to
 // softplus(−10). Keeps everything else. Returns how many Gaussians were lowered. In place.
 // (Signed and free parameterisations are left alone: their penetration is the ablation's point.)
 std::int64_t lower_into_clearance(AnchoredGaussians& g, const AnchorSurface& surface,
                                   const at::Tensor& coarse_vertices, const at::Tensor& coarse_faces,
-                                  double margin = 2e-5, int rounds = 12);
+                                  double margin = kClearanceMargin, int rounds = 12);
+
+// Positive offsets: halves the free part of the offset (softplus(raw)) of every Gaussian anchored
+// on a face where `faces` ((F) bool over anchor faces) is true. Returns how many. In place.
+std::int64_t halve_offsets_on_faces(AnchoredGaussians& g, const at::Tensor& faces);
 
 }  // namespace dama::model

@@ -12,7 +12,6 @@
 #include "dama/geometry/rotation.h"
 #include "dama/losses/anchored_losses.h"
 #include "dama/losses/regularisers.h"
-#include "dama/model/clearance.h"
 #include "dama/recon/stage_common.h"
 #include "dama/recon/stages.h"
 #include "dama/recon/visual_hull.h"
@@ -302,23 +301,6 @@ void stack_seeds(const model::AnchorSurface& surface, std::vector<LayerState>& l
   }
 }
 
-// Restacks, then lowers the Gaussians that large offsets carried into another body part, until a
-// restack leaves none inside (lowering a layer can lower the base of those above it).
-void keep_clear_of_the_body(const StageContext& ctx, avatar::LayeredAvatar& a) {
-  const auto& p = ctx.posed;
-  for (int round = 0; round < 4; ++round) {
-    avatar::restack(a, p.surface);
-    std::int64_t lowered = 0;
-    for (auto& l : a.layers) {
-      lowered +=
-          model::lower_into_clearance(l.gaussians, p.surface, p.coarse_vertices, p.coarse_faces);
-    }
-    if (lowered == 0) return;
-    log_info("stage 3: lowered ", lowered, " Gaussians that reached into another body part");
-  }
-  avatar::restack(a, p.surface);
-}
-
 }  // namespace
 
 avatar::LayeredAvatar fit_layers(const StageContext& ctx, const Stage3Config& cfg,
@@ -381,7 +363,10 @@ avatar::LayeredAvatar fit_layers(const StageContext& ctx, const Stage3Config& cf
     if (label == kSkin && !under.empty() && out.find("skin") < 0)
       out.layers.push_back({"skin", kSkin, std::move(under.front().g)});
   }
-  keep_clear_of_the_body(ctx, out);
+  avatar::restack(out, surface);
+  const std::int64_t lowered = avatar::keep_clear_of_the_body(out, ctx.posed);
+  if (lowered > 0)
+    log_info("stage 3: lowered ", lowered, " Gaussians that reached into another body part");
   return out;
 }
 
