@@ -7,8 +7,11 @@ file(GLOB test_sources CONFIGURE_DEPENDS ${CMAKE_CURRENT_SOURCE_DIR}/test_*.cpp)
 add_library(dama_test_support STATIC support/test_support.cpp)
 target_link_libraries(dama_test_support PUBLIC dama_core_base GTest::gtest)
 target_include_directories(dama_test_support PUBLIC ${CMAKE_CURRENT_SOURCE_DIR})
-target_compile_definitions(dama_test_support PUBLIC DAMA_TEST_PYTHON="/usr/bin/python3"
-                           DAMA_TEST_SOURCE_DIR="${CMAKE_CURRENT_SOURCE_DIR}")
+# No absolute paths of this checkout in any test's compile line (ccache hits from another clone):
+# the dama executable is found relative to the test executables.
+file(RELATIVE_PATH dama_from_tests ${CMAKE_CURRENT_BINARY_DIR} ${CMAKE_BINARY_DIR}/apps/dama/dama)
+target_compile_definitions(dama_test_support PRIVATE DAMA_TEST_PYTHON="/usr/bin/python3"
+                           DAMA_FROM_TESTS="${dama_from_tests}")
 
 # Tests of modules still being written: built (so they keep compiling) but not registered with
 # CTest until their module is finished. Listed loudly at configure time.
@@ -27,7 +30,6 @@ foreach(src ${test_sources})
   add_executable(${name} ${src})
   if(name MATCHES "_end_to_end$")  # drives the command line
     add_dependencies(${name} dama)
-    target_compile_definitions(${name} PRIVATE DAMA_BINARY="$<TARGET_FILE:dama>")
   endif()
   target_link_libraries(${name} PRIVATE ${module_target} dama_test_support GTest::gtest_main)
   if(name STREQUAL "test_recon_body_refinement")  # its subject comes from dama synth

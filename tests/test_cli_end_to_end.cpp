@@ -16,7 +16,7 @@ namespace fs = std::filesystem;
 
 namespace {
 
-const std::string kDama = DAMA_BINARY;
+const std::string kDama = dama::test::dama_binary();
 
 struct Outcome {
   int status;

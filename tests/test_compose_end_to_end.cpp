@@ -18,7 +18,7 @@ namespace fs = std::filesystem;
 
 namespace {
 
-const std::string kDama = DAMA_BINARY;
+const std::string kDama = test::dama_binary();
 
 // Exit status of `dama --quiet <args>`; its output goes to *output when given.
 int run(const std::string& args, std::string* output = nullptr) {

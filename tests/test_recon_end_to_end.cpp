@@ -23,7 +23,7 @@ using namespace dama;
 
 namespace {
 
-const std::string kDama = DAMA_BINARY;
+const std::string kDama = test::dama_binary();
 
 int run(const std::string& args) {
   return std::system((kDama + " --quiet " + args + " > /dev/null 2>&1").c_str());

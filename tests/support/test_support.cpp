@@ -26,6 +26,11 @@ TempDir::~TempDir() {
   fs::remove_all(path_, ec);
 }
 
+std::string dama_binary() {
+  const fs::path self = fs::read_symlink("/proc/self/exe");
+  return fs::weakly_canonical(self.parent_path() / DAMA_FROM_TESTS).string();
+}
+
 int run_python(const std::string& script, std::string* output) {
   TempDir dir("dama_py");
   const fs::path file = dir / "script.py";

@@ -25,6 +25,9 @@ class TempDir {
 // status, with its stdout+stderr in *output when given.
 int run_python(const std::string& script, std::string* output = nullptr);
 
+// The dama executable of this build (beside the test executables' folder), as an absolute path.
+std::string dama_binary();
+
 // Writes a binary file verbatim (for corrupt-input fixtures).
 void write_bytes(const std::filesystem::path& path, const std::string& bytes);
 
