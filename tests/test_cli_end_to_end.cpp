@@ -61,6 +61,13 @@ TEST(Cli, UsageErrorsAreOneLine) {
   expect_one_line_error(run("synth --seed abc --out x"), "--seed");
   expect_one_line_error(run("info x --no-such-option"), "--no-such-option");
   expect_one_line_error(run(""), "subcommand");
+  expect_one_line_error(run("no-such-command"), "unknown subcommand 'no-such-command'");
+  // Sizes that would reach the allocator are refused as options.
+  expect_one_line_error(run("animate --avatar a --motion m.npz --out o --res 100000"), "--res");
+  expect_one_line_error(run("animate --avatar a --motion m.npz --out o --fov 0"), "--fov");
+  expect_one_line_error(run("transfer --from a --layer upper --to b --out c --res 100000"),
+                        "--res");
+  expect_one_line_error(run("montage --scale 1000 --out m.png a.png"), "--scale");
 }
 
 TEST(Cli, HelpAndVersionExitZero) {

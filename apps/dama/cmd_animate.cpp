@@ -42,10 +42,12 @@ void setup(CLI::App& cmd) {
   cmd.add_option("--translation", args->translation,
                  "relative (motion translation from its first frame, default) | none");
   cmd.add_option("--up", args->up, "the motion's world up axis: z (AMASS, default) | y");
-  cmd.add_option("--res", args->res, "frame width and height in pixels (default 512)");
+  cmd.add_option("--res", args->res, "frame width and height in pixels (default 512)")
+      ->check(CLI::Range(16, 8192));
   cmd.add_option("--azimuth", args->azimuth, "camera azimuth in degrees, 0 = front (default 0)");
   cmd.add_option("--elevation", args->elevation, "camera elevation in degrees (default 10)");
-  cmd.add_option("--fov", args->fov, "horizontal field of view in degrees (default 40)");
+  cmd.add_option("--fov", args->fov, "horizontal field of view in degrees (default 40)")
+      ->check(CLI::Range(1.0, 179.0));
   cmd.add_option("--orbit", args->orbit, "camera turns around the body over the sequence");
   cmd.add_option("--data", args->data, "dataset directory, for --camera");
   cmd.add_option("--camera", args->camera, "render from this dataset camera (fixed)");

@@ -42,7 +42,8 @@ void setup(CLI::App& app) {
       ->required();
   app.add_option("--out", o->out, "output PNG")->required();
   app.add_option("--cols", o->cols, "columns (default 4)");
-  app.add_option("--scale", o->scale, "scale of every image (default 1)");
+  app.add_option("--scale", o->scale, "scale of every image (default 1)")
+      ->check(CLI::Range(0.01, 16.0));
   app.add_option("--gap", o->gap, "pixels between cells (default 4)");
   app.callback([o] { run(*o); });
 }

@@ -18,7 +18,8 @@ inline void add_compose_options(CLI::App& cmd, ComposeArgs& a) {
                  "gap between stacked layers in millimetres (default 2; 0 = the paper's rule)");
   cmd.add_option("--iterations", a.refine.iterations, "refinement iterations (default 200)");
   cmd.add_option("--views", a.refine.views, "refinement views around the body (default 12)");
-  cmd.add_option("--res", a.refine.resolution, "refinement render size in pixels (default 256)");
+  cmd.add_option("--res", a.refine.resolution, "refinement render size in pixels (default 256)")
+      ->check(CLI::Range(16, 8192));
   cmd.add_option("--seed", a.refine.seed, "refinement random seed (default 0)");
   cmd.add_option("--body-model", a.body_model, "SMPL-X model file or folder (smplx avatars)");
   cmd.add_flag("--overwrite", a.overwrite, "replace an existing --out avatar directory");

@@ -63,6 +63,12 @@ int main(int argc, char** argv) {
     app.parse(argc, argv);
   } catch (const CLI::ParseError& e) {
     if (e.get_exit_code() == 0) return app.exit(e);  // --help, --version
+    const auto rest = app.remaining();
+    if (app.get_subcommands().empty() && !rest.empty() && rest.front().rfind('-', 0) != 0) {
+      std::cerr << "dama: error: unknown subcommand '" << rest.front()
+                << "' (dama --help lists them)\n";
+      return 2;
+    }
     std::cerr << "dama: error: " << one_line(e.what()) << '\n';
     return 2;
   } catch (const dama::Error& e) {
