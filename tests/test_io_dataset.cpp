@@ -93,10 +93,15 @@ TEST(Dataset, RoundTrip) {
   EXPECT_EQ(back.body.model, "builtin");
   EXPECT_EQ(back.body.params, "body.npz");
 
-  const at::Tensor rgba = back.load_image(0);  // alpha dropped
-  EXPECT_EQ(rgba.sizes(), (at::IntArrayRef{kH, kW, 3}));
-  EXPECT_TRUE(at::equal(rgba, random_rgb(0, 4).slice(2, 0, 3)));
-  EXPECT_TRUE(at::equal(back.load_image(1), random_rgb(1)));
+  at::Tensor alpha;
+  const at::Tensor on_white = back.load_image(0, &alpha);  // straight alpha, composited on white
+  const at::Tensor rgba = random_rgb(0, 4);
+  const at::Tensor a = rgba.slice(2, 3, 4);
+  EXPECT_EQ(on_white.sizes(), (at::IntArrayRef{kH, kW, 3}));
+  EXPECT_TRUE(at::allclose(on_white, rgba.slice(2, 0, 3) * a + (1 - a), 0, 1e-6));
+  EXPECT_TRUE(at::equal(alpha, rgba.select(2, 3)));
+  EXPECT_TRUE(at::equal(back.load_image(1, &alpha), random_rgb(1)));
+  EXPECT_FALSE(alpha.defined());  // an RGB image has no coverage
   EXPECT_TRUE(at::equal(back.load_mask(1), random_mask(11, kNumLabels)));
   EXPECT_DAMA_ERROR(back.load_mask(2), "has no mask");
 }

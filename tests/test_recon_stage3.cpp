@@ -84,7 +84,7 @@ recon::TrainingData render_scene(const model::PosedRig& rig, const geometry::Tri
   data.rig_radius = 1.1;
   for (const auto& cam : cameras(16, 128)) {
     const auto r = render::render_mesh(mesh, cam, rs);
-    data.train.push_back({cam, r.rgb, r.labels.to(torch::kLong)});
+    data.train.push_back({cam, r.rgb, r.labels.to(torch::kLong), r.alpha});
   }
   return data;
 }

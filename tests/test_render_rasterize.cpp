@@ -303,7 +303,9 @@ TEST(Rasterize, FrontoParallelSplatGivesItsDepthAndCameraFacingNormal) {
     s.scales = at::tensor({1.0, 1.0}).view({1, 2});
     s.opacities = at::tensor({0.5});
     s.features = at::tensor({0.25, 0.5}).view({1, 2});
-    const RenderResult r = dama::render::rasterize(s, cam);
+    RasterSettings classic;  // o itself at the centre, not o scaled by the anti-aliasing factor
+    classic.antialiased = false;
+    const RenderResult r = dama::render::rasterize(s, cam, classic);
     const auto centre = [&](const Tensor& t) { return t[16][16]; };
     EXPECT_NEAR(centre(r.alpha).item<double>(), 0.5, 1e-6);
     EXPECT_NEAR(centre(r.depth).item<double>(), 2.0, 1e-5);
@@ -516,18 +518,27 @@ TEST(Rasterize, DegenerateSplatsStayFinite) {
   base.scales = at::tensor(scales, at::kDouble).view({8, 2});
   base.opacities = at::tensor(opac, at::kDouble);
   base.features = at::rand({8, 3}, at::kDouble);
-  for (auto dtype : {at::kFloat, at::kDouble}) {
-    const Splats s = converted(base, dtype, true);
-    const RenderResult r = dama::render::rasterize(s, cam);
-    for (const Tensor& t : {r.features, r.alpha, r.depth, r.median_depth, r.normals}) {
-      EXPECT_TRUE(all_finite(t));
+  for (const bool antialiased : {false, true}) {
+    RasterSettings st;
+    st.antialiased = antialiased;
+    for (auto dtype : {at::kFloat, at::kDouble}) {
+      SCOPED_TRACE(std::string(dtype == at::kFloat ? "float32" : "float64") +
+                   (antialiased ? ", anti-aliased" : ", classic"));
+      const Splats s = converted(base, dtype, true);
+      const RenderResult r = dama::render::rasterize(s, cam, st);
+      for (const Tensor& t : {r.features, r.alpha, r.depth, r.median_depth, r.normals}) {
+        EXPECT_TRUE(all_finite(t));
+      }
+      const auto grads = vjp(r, s, random_cotangents(cam, 3, 2));
+      for (size_t i = 0; i < grads.size(); ++i) EXPECT_TRUE(all_finite(grads[i])) << kInputNames[i];
+      const Splats sr = converted(base, dtype, true);
+      const RenderResult rr = dama::render::reference_rasterize(sr, cam, st);
+      // Anti-aliased, zero factors can cull every splat: then nothing depends on the inputs.
+      if (!rr.alpha.requires_grad()) continue;
+      const auto rgrads = vjp(rr, sr, random_cotangents(cam, 3, 2));
+      for (size_t i = 0; i < rgrads.size(); ++i)
+        EXPECT_TRUE(all_finite(rgrads[i])) << kInputNames[i];
     }
-    const auto grads = vjp(r, s, random_cotangents(cam, 3, 2));
-    for (size_t i = 0; i < grads.size(); ++i) EXPECT_TRUE(all_finite(grads[i])) << kInputNames[i];
-    const Splats sr = converted(base, dtype, true);
-    const RenderResult rr = dama::render::reference_rasterize(sr, cam);
-    const auto rgrads = vjp(rr, sr, random_cotangents(cam, 3, 2));
-    for (size_t i = 0; i < rgrads.size(); ++i) EXPECT_TRUE(all_finite(rgrads[i])) << kInputNames[i];
   }
 }
 

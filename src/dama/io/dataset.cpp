@@ -197,7 +197,7 @@ fs::path Dataset::body_params_path() const {
   return root / body.params;
 }
 
-at::Tensor Dataset::load_image(int view) const {
+at::Tensor Dataset::load_image(int view, at::Tensor* alpha) const {
   const fs::path path = image_path(view);
   const geometry::Camera& cam = views.at(view).camera;
   at::Tensor img = read_image(path);
@@ -205,9 +205,12 @@ at::Tensor Dataset::load_image(int view) const {
           "image is " + size_text(img.size(1), img.size(0)) + ", but camera '" + cam.name +
               "' is " + size_text(cam.width, cam.height));
   const std::int64_t c = img.size(2);
-  if (c == 3) return img;
-  if (c == 4) return img.slice(2, 0, 3).contiguous();
-  return img.slice(2, 0, 1).expand({-1, -1, 3}).contiguous();  // grey (+ alpha)
+  const bool has_alpha = c == 2 || c == 4;
+  if (alpha) *alpha = has_alpha ? img.select(2, c - 1).contiguous() : at::Tensor();
+  const auto rgb = c >= 3 ? img.slice(2, 0, 3) : img.slice(2, 0, 1).expand({-1, -1, 3});
+  if (!has_alpha) return rgb.contiguous();
+  const auto a = img.slice(2, c - 1, c);
+  return (rgb * a + (1 - a)).contiguous();
 }
 
 at::Tensor Dataset::load_mask(int view) const {

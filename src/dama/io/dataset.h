@@ -38,9 +38,10 @@ struct Dataset {
 
   // Indices into `views` whose split is `split`, in file order.
   std::vector<int> split_indices(const std::string& split) const;
-  // (H,W,3) float32 in [0,1]: RGB as stored; an alpha channel is dropped (not composited),
-  // grey is replicated to three channels.
-  at::Tensor load_image(int view) const;
+  // (H,W,3) float32 in [0,1] on white: an alpha channel (straight, as PNG defines it) is
+  // composited over white; grey is replicated to three channels. With `alpha`, also returns the
+  // coverage, (H,W) float32 in [0,1], or an undefined tensor when the image has no alpha channel.
+  at::Tensor load_image(int view, at::Tensor* alpha = nullptr) const;
   // (H,W) uint8 label ids. Throws dama::Error when the view has no mask.
   at::Tensor load_mask(int view) const;
   std::filesystem::path image_path(int view) const;

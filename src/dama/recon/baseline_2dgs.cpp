@@ -42,7 +42,7 @@ avatar::LayeredAvatar fit_plain_2dgs(const StageContext& ctx, const Stage3Config
       const auto r =
           render::rasterize({w.means, w.quats, w.scales, w.opacities, g.features}, view.camera, rs);
       const auto l_c = (r.features - on_background(view, bg)).abs().mean();
-      const auto l_a = (r.alpha.squeeze(2) - (view.mask > 0).to(at::kFloat)).abs().mean();
+      const auto l_a = (r.alpha - coverage(view)).abs().mean();
       const auto loss =
           cfg.lambda_color * l_c + l_a + cfg.lambda_normal * depth_normal_loss(r, view.camera);
       opt.zero_grad();

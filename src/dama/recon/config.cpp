@@ -68,6 +68,9 @@ ReconConfig preset_config(const std::string& name) {
     c.stage3.iterations_per_layer = 300;
     c.stage3.joint_iterations = 200;
     c.stage3.copies_garment = 3;
+    // Garment surfels of ~0.75 px (8 mm pixels at 256² and a 2.2 m rig): anti-aliased, thinner
+    // ones are drawn translucent (docs/reconstruction.md).
+    c.stage3.thin_scale = 0.006;
     scale_color_rate(c.stage3);
     return c;
   }
@@ -81,6 +84,7 @@ ReconConfig preset_config(const std::string& name) {
     c.stage3.iterations_per_layer = 40;
     c.stage3.joint_iterations = 30;
     c.stage3.copies_garment = 2;
+    c.stage3.thin_scale = 0.016;  // ~0.75 px at 96²
     scale_color_rate(c.stage3);
     return c;
   }

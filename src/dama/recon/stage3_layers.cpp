@@ -187,10 +187,11 @@ void fit_one_layer(const StageContext& ctx, const Stage3Config& cfg, LayerState&
     render::RasterSettings rs;
     rs.background = at::cat({bg, at::zeros({1})});
     const auto r = render::rasterize(make_splats(parts, {own, hidden}), view.camera, rs);
-    const auto in_layer = (view.mask == layer.label).unsqueeze(2);
-    const auto target_rgb = at::where(in_layer, view.rgb, bg.view({1, 1, 3}).expand_as(view.rgb));
+    const auto in_layer = (covered_labels(view) == layer.label).unsqueeze(2);
+    const auto target_rgb =
+        at::where(in_layer, on_background(view, bg), bg.view({1, 1, 3}).expand_as(view.rgb));
     const auto l_c = (r.features.slice(2, 0, 3) - target_rgb).abs().mean();
-    const auto l_m = (r.features.slice(2, 3, 4) - in_layer.to(at::kFloat)).abs().mean();
+    const auto l_m = (r.features.slice(2, 3, 4) - in_layer * coverage(view)).abs().mean();
     const auto l_s = is_garment(layer.label)
                          ? cfg.lambda_thin * losses::thin_scale(g.log_scale, cfg.thin_scale)
                          : cfg.lambda_aniso * losses::anisotropy_loss(at::exp(g.log_scale), 1.0);
@@ -263,7 +264,8 @@ void refine_jointly(const StageContext& ctx, const Stage3Config& cfg,
     rs.background = at::cat({bg, at::zeros({kClasses})});
     const auto r = render::rasterize(make_splats(parts, features), view.camera, rs);
     const auto l_c = (r.features.slice(2, 0, 3) - on_background(view, bg)).abs().mean();
-    const auto target_labels = at::one_hot(view.mask, kNumLabels).slice(2, 1).to(at::kFloat);
+    const auto target_labels =
+        at::one_hot(covered_labels(view), kNumLabels).slice(2, 1).to(at::kFloat) * coverage(view);
     const auto l_m = (r.features.slice(2, 3) - target_labels).abs().mean();
     const auto loss = cfg.lambda_color * l_c + cfg.lambda_mask * l_m;
     opt.zero_grad();

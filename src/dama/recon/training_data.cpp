@@ -8,6 +8,22 @@
 
 namespace dama::recon {
 
+namespace {
+
+// An alpha channel that marks the masks' background transparent and their subject opaque (an
+// opaque photo saved with an alpha channel is not one: its masks cut the subject out).
+bool is_a_matte(const at::Tensor& alpha, const at::Tensor& mask) {
+  const auto fg = mask > 0;
+  const auto mean_over = [&](const at::Tensor& where) {
+    const auto n = where.sum().item<double>();
+    return n > 0 ? (alpha * where).sum().item<double>() / n : -1.0;
+  };
+  const double on_background = mean_over(~fg), on_subject = mean_over(fg);
+  return on_background >= 0 && on_background < 0.5 && on_subject > 0.5;
+}
+
+}  // namespace
+
 View resize_view(const View& view, int longest_side) {
   const int w = view.camera.width, h = view.camera.height;
   if (longest_side <= 0 || std::max(w, h) <= longest_side) return view;
@@ -23,10 +39,14 @@ View resize_view(const View& view, int longest_side) {
     out.camera.K[c] *= sx;
     out.camera.K[3 + c] *= sy;
   }
-  out.rgb = at::adaptive_avg_pool2d(view.rgb.permute({2, 0, 1}).unsqueeze(0), {nh, nw})
-                .squeeze(0)
-                .permute({1, 2, 0})
-                .contiguous();
+  const auto area_mean = [&](const at::Tensor& t) {
+    return at::adaptive_avg_pool2d(t.permute({2, 0, 1}).unsqueeze(0), {nh, nw})
+        .squeeze(0)
+        .permute({1, 2, 0})
+        .contiguous();
+  };
+  out.rgb = area_mean(view.rgb);  // composited on white, so averaging commutes with compositing
+  if (view.alpha.defined()) out.alpha = area_mean(view.alpha);
   if (view.mask.defined()) {
     // The source pixel under each new pixel centre.
     const auto rows =
@@ -45,8 +65,11 @@ TrainingData load_training_data(const io::Dataset& dataset, int resolution) {
     const auto& dv = dataset.views[i];
     View v;
     v.camera = dv.camera;
-    v.rgb = dataset.load_image(i);
+    at::Tensor alpha;
+    v.rgb = dataset.load_image(i, &alpha);
     if (!dv.mask.empty()) v.mask = dataset.load_mask(i).to(at::kLong);
+    if (alpha.defined() && (!v.mask.defined() || is_a_matte(alpha, v.mask)))
+      v.alpha = alpha.unsqueeze(2);
     v = resize_view(v, resolution);
     if (dv.split == "train") {
       require(v.mask.defined(), dataset.image_path(i).string(), "a training view needs a mask");
@@ -62,8 +85,29 @@ TrainingData load_training_data(const io::Dataset& dataset, int resolution) {
 }
 
 at::Tensor on_background(const View& view, const at::Tensor& background) {
+  const auto bg = background.view({1, 1, 3});
+  if (view.alpha.defined()) return view.rgb + (1 - view.alpha) * (bg - 1);  // rgb is on white
   const auto fg = (view.mask > 0).unsqueeze(2);
-  return at::where(fg, view.rgb, background.view({1, 1, 3}).expand_as(view.rgb));
+  return at::where(fg, view.rgb, bg.expand_as(view.rgb));
+}
+
+at::Tensor coverage(const View& view) {
+  return view.alpha.defined() ? view.alpha : (view.mask > 0).unsqueeze(2).to(at::kFloat);
+}
+
+at::Tensor covered_labels(const View& view) {
+  if (!view.alpha.defined()) return view.mask;
+  constexpr double kCovered = 0.5 / 255;  // below half an 8-bit step: uncovered
+  auto labels = view.mask;
+  const auto partly_covered = view.alpha.squeeze(2) > kCovered;
+  for (int ring = 0; ring < 2; ++ring) {
+    const auto neighbour =
+        at::max_pool2d(labels.to(at::kFloat).view({1, 1, labels.size(0), labels.size(1)}), 3, 1, 1)
+            .view_as(labels)
+            .to(at::kLong);
+    labels = at::where((labels == 0) & partly_covered, neighbour, labels);
+  }
+  return labels;
 }
 
 }  // namespace dama::recon

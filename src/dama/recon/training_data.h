@@ -15,6 +15,9 @@ struct View {
   geometry::Camera camera;
   at::Tensor rgb;   // (H,W,3) float32 in [0,1], composited on the dataset's background
   at::Tensor mask;  // (H,W) int64 label ids (0 = background); undefined when the view has none
+  // (H,W,1) float32 coverage from the image's alpha channel (anti-aliased silhouettes, then
+  // `rgb` is composited on white); undefined when the image has none.
+  at::Tensor alpha;
 };
 
 struct TrainingData {
@@ -23,13 +26,21 @@ struct TrainingData {
   double rig_radius = 1.5;  // mean distance of the training cameras to the world origin
 };
 
-// Area-averaged RGB and pixel-centre (nearest) labels; K scaled with the image.
+// Area-averaged RGB and alpha, pixel-centre (nearest) labels; K scaled with the image.
 View resize_view(const View& view, int longest_side);
 
 // Loads every view of `dataset` (resolution 0: keep the data's own size).
 TrainingData load_training_data(const io::Dataset& dataset, int resolution);
 
-// Composites `rgb` over `background` (3) where mask > 0: (H,W,3).
+// The view's subject over `background` (3): (H,W,3). With alpha, the matte composites it
+// (partly covered silhouette pixels blend with `background`); without, pixels with mask > 0.
 at::Tensor on_background(const View& view, const at::Tensor& background);
+
+// (H,W,1) float32: how much of each pixel the subject covers — alpha, or mask > 0 without it.
+at::Tensor coverage(const View& view);
+
+// (H,W) int64: the mask, where background pixels that alpha partly covers take the label of a
+// foreground neighbour (within 2 pixels), so that soft silhouettes belong to a layer.
+at::Tensor covered_labels(const View& view);
 
 }  // namespace dama::recon

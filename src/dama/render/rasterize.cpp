@@ -9,6 +9,7 @@
 #include <cstring>
 
 #include "dama/core/error.h"
+#include "dama/geometry/rotation.h"
 #include "dama/render/cpu/raster_cpu.h"
 
 namespace dama::render {
@@ -264,16 +265,54 @@ int64_t validate_splats(const Splats& s, const RasterSettings& settings) {
   return C;
 }
 
+at::Tensor antialiasing_factor(const at::Tensor& means, const at::Tensor& quats,
+                               const at::Tensor& scales, const geometry::Camera& camera,
+                               double near_plane) {
+  const auto dtype = means.scalar_type();
+  const auto w2c = at::tensor(at::ArrayRef<double>(camera.world_to_camera.data(), 16), at::kDouble)
+                       .view({4, 4})
+                       .to(dtype);  // the double matrix: world_to_camera_tensor() is float32
+  const auto R = w2c.slice(0, 0, 3).slice(1, 0, 3);
+  const auto p = means.matmul(R.t()) + w2c.slice(0, 0, 3).select(1, 3);  // (N,3) camera frame
+  // Tangent axes s_u t_u, s_v t_v in the camera frame: (N,3,2).
+  const auto axes = R.matmul(geometry::quat_to_matrix(quats).slice(2, 0, 2)) * scales.unsqueeze(1);
+  const auto z = p.select(1, 2).clamp_min(near_plane).view({-1, 1});
+  // d(pixel)/d(camera point) = K₂ₓ₂ [[1/z, 0, −x/z²], [0, 1/z, −y/z²]], applied to the axes.
+  const auto dx = (axes.select(1, 0) - p.select(1, 0).view({-1, 1}) / z * axes.select(1, 2)) / z;
+  const auto dy = (axes.select(1, 1) - p.select(1, 1).view({-1, 1}) / z * axes.select(1, 2)) / z;
+  const auto row0 = camera.fx() * dx + camera.K[1] * dy;  // (N,2)
+  const auto row1 = camera.fy() * dy;
+  const auto det = row0.select(1, 0) * row1.select(1, 1) - row0.select(1, 1) * row1.select(1, 0);
+  const double var = 1.0 / cpu::kFilterInvSq;
+  const auto a = (row0 * row0).sum(1) + var, b = (row0 * row1).sum(1),
+             c = (row1 * row1).sum(1) + var;
+  return det.abs() / (a * c - b * b).sqrt();
+}
+
+namespace {
+
+at::Tensor opacities_to_draw(const Splats& splats, const geometry::Camera& camera,
+                             const RasterSettings& settings) {
+  const at::Tensor o = splats.opacities.reshape({splats.means.size(0)});
+  if (!settings.antialiased) return o.contiguous();
+  // In double whatever the splats' dtype (as the kernels project), then rounded once.
+  const auto factor =
+      antialiasing_factor(splats.means.to(at::kDouble), splats.quats.to(at::kDouble),
+                          splats.scales.to(at::kDouble), camera, settings.near_plane);
+  return (o * factor.to(o.scalar_type())).contiguous();
+}
+
+}  // namespace
+
 RasterStats raster_stats(const Splats& splats, const geometry::Camera& camera,
                          const RasterSettings& settings) {
   validate_splats(splats, settings);
   geometry::validate_camera(camera, camera.name.empty() ? "camera" : "camera " + camera.name);
   const cpu::CameraParams cam = camera_params(camera, settings);
-  const int64_t n = splats.means.size(0);
   at::NoGradGuard no_grad;
   const at::Tensor means = splats.means.contiguous(), quats = splats.quats.contiguous(),
                    scales = splats.scales.contiguous(),
-                   opacities = splats.opacities.reshape({n}).contiguous(),
+                   opacities = opacities_to_draw(splats, camera, settings),
                    features = splats.features.contiguous();
   const ForwardState st = means.scalar_type() == at::kDouble
                               ? run_forward<double>(means, quats, scales, opacities, features, cam,
@@ -292,10 +331,9 @@ RenderResult rasterize(const Splats& splats, const geometry::Camera& camera,
   const int64_t C = validate_splats(splats, settings);
   geometry::validate_camera(camera, camera.name.empty() ? "camera" : "camera " + camera.name);
   const cpu::CameraParams cam = camera_params(camera, settings);
-  const int64_t n = splats.means.size(0);
   const variable_list out = RasterizeFunction::apply(
       splats.means.contiguous(), splats.quats.contiguous(), splats.scales.contiguous(),
-      splats.opacities.reshape({n}).contiguous(), splats.features.contiguous(), cam,
+      opacities_to_draw(splats, camera, settings), splats.features.contiguous(), cam,
       static_cast<int64_t>(settings.tile_size));
 
   RenderResult r;

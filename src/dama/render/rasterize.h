@@ -28,7 +28,19 @@ struct RasterSettings {
   float near_plane = 0.01f;  // splats whose centre depth is outside [near, far] are culled
   float far_plane = 1e4f;
   int tile_size = 16;  // 1..64; the image does not depend on it
+  // Anti-aliased (dama's default): each opacity is scaled by antialiasing_factor(), so that the
+  // low-pass filter does not enlarge the coverage of sub-pixel and edge-on splats (which widens
+  // every silhouette); false: the classic 2DGS rule. Differentiable through the factor.
+  bool antialiased = true;
 };
+
+// The factor |det J| / sqrt(det(J Jᵀ + σ² I)) per splat, J the (2,2) Jacobian of the splat's
+// (u,v) → pixel map at its centre and σ² the low-pass filter's variance (mip-splatting's 3D
+// filter, for surfels): 1 for splats much larger than a pixel, → 0 edge-on. means (N,3),
+// quats (N,4), scales (N,2) → (N), in their dtype; differentiable.
+at::Tensor antialiasing_factor(const at::Tensor& means, const at::Tensor& quats,
+                               const at::Tensor& scales, const geometry::Camera& camera,
+                               double near_plane);
 
 struct RenderResult {
   at::Tensor features;      // (H,W,C) Σ w c + T_final · background

@@ -66,7 +66,19 @@ DenseSplats project_dense(const Splats& s, const geometry::Camera& cam,
   const Tensor tt = at::tensor({9.0, 9.0, -1.0}, opts);
   const Tensor d = (tt * mw * mw).sum(1);
   const Tensor depth = pc.select(1, 2);
-  const Tensor opacity = s.opacities.reshape({n});
+  Tensor opacity = s.opacities.reshape({n});
+  if (settings.antialiased) {
+    // J = ∂(pixel)/∂(u,v) at the centre, from the rows of M: (m_k w_2 − m_2 w_k) / w_2².
+    const Tensor w2 = mw.select(1, 2).clamp_min(settings.near_plane);  // culled where smaller
+    const auto jac = [&](const Tensor& m, int k) {
+      return (m.select(1, k) * w2 - m.select(1, 2) * mw.select(1, k)) / (w2 * w2);
+    };
+    const Tensor j00 = jac(mu, 0), j01 = jac(mu, 1), j10 = jac(mv, 0), j11 = jac(mv, 1);
+    const double var = 1.0 / 8;  // the low-pass filter's σ² (px²)
+    const Tensor a = j00 * j00 + j01 * j01 + var, c = j10 * j10 + j11 * j11 + var,
+                 b = j00 * j10 + j01 * j11;
+    opacity = opacity * (j00 * j11 - j01 * j10).abs() / (a * c - b * b).sqrt();
+  }
   Tensor valid = q_ok & (d < 0) & (depth >= settings.near_plane) & (depth <= settings.far_plane) &
                  (opacity >= 1.0 / 255.0);
   const Tensor d_safe = at::where(valid, d, at::full_like(d, -1.0));

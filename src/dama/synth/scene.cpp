@@ -80,7 +80,11 @@ ViewImages render_view(const AvatarMesh& mesh, const geometry::Camera& camera, i
   settings.lighting = scene_lighting();
   const render::MeshRenderResult r = render::render_mesh(mesh.input, camera, settings);
   ViewImages v;
-  v.rgba = at::cat({r.rgb.clamp(0, 1), r.alpha}, 2).contiguous();
+  // The renderer composites on white; PNG's alpha is straight, so divide the coverage out.
+  const auto covered = r.alpha > 0;
+  const auto straight = (r.rgb - (1 - r.alpha)) / r.alpha.clamp_min(1e-6);
+  v.rgba = at::cat({at::where(covered, straight, at::ones_like(straight)).clamp(0, 1), r.alpha}, 2)
+               .contiguous();
   v.labels = r.labels;
   v.depth = r.depth;
   v.face_id = r.face_id;

@@ -28,7 +28,7 @@ AvatarMesh avatar_mesh(const DressedAvatar& avatar);
 render::MeshLighting scene_lighting();
 
 struct ViewImages {
-  at::Tensor rgba;     // (H,W,4) float32: RGB composited on white, alpha = coverage
+  at::Tensor rgba;     // (H,W,4) float32: straight RGB (white where uncovered), alpha = coverage
   at::Tensor labels;   // (H,W) uint8 label of the front-most surface at the pixel centre
   at::Tensor depth;    // (H,W,1) float32 camera z at the pixel centre (0 = none)
   at::Tensor face_id;  // (H,W) int64 face of the AvatarMesh (−1 = none)

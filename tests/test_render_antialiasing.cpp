@@ -1,0 +1,144 @@
+// The anti-aliased opacity factor: against a Jacobian measured by projecting points through the
+// camera, its limits, its gradients against finite differences, and how rasterize applies it.
+#include <gtest/gtest.h>
+#include <torch/torch.h>
+
+#include <cmath>
+
+#include "dama/geometry/camera.h"
+#include "dama/geometry/rotation.h"
+#include "dama/render/rasterize.h"
+
+using at::Tensor;
+using dama::geometry::Camera;
+using dama::geometry::Vec3;
+using dama::render::RasterSettings;
+using dama::render::Splats;
+
+namespace {
+
+Camera test_camera(int size) {
+  Camera cam = dama::geometry::look_at({0.3, -0.2, 3.0}, {0, 0, 0}, {0, 1, 0}, 50.0, size, size);
+  cam.K[2] += 0.1 * size;
+  cam.K[1] = 0.02 * size;  // skew, so that every K entry matters
+  return cam;
+}
+
+struct Batch {
+  Tensor means, quats, scales;  // float64
+};
+
+Batch random_batch(int n, double scale_lo, double scale_hi) {
+  at::manual_seed(3);
+  Batch b;
+  b.means = (at::rand({n, 3}, at::kDouble) - 0.5) * 1.5;
+  b.quats = at::randn({n, 4}, at::kDouble);
+  b.scales = scale_lo + (scale_hi - scale_lo) * at::rand({n, 2}, at::kDouble);
+  return b;
+}
+
+// Slow reference: the Jacobian from central differences of Camera::project along the two
+// scaled tangent axes, then the factor's formula.
+double reference_factor(const Batch& b, int i, const Camera& cam) {
+  const auto R = dama::geometry::quat_to_matrix(b.quats[i]);
+  const auto axis = [&](int k) {
+    const double s = b.scales[i][k].item<double>();
+    return Vec3{s * R[0][k].item<double>(), s * R[1][k].item<double>(), s * R[2][k].item<double>()};
+  };
+  const Vec3 p{b.means[i][0].item<double>(), b.means[i][1].item<double>(),
+               b.means[i][2].item<double>()};
+  double J[2][2];
+  constexpr double h = 1e-6;
+  for (int k = 0; k < 2; ++k) {
+    const Vec3 a = axis(k);
+    const Vec3 plus = cam.project({p.x + h * a.x, p.y + h * a.y, p.z + h * a.z});
+    const Vec3 minus = cam.project({p.x - h * a.x, p.y - h * a.y, p.z - h * a.z});
+    J[0][k] = (plus.x - minus.x) / (2 * h);
+    J[1][k] = (plus.y - minus.y) / (2 * h);
+  }
+  const double var = 1.0 / 8;  // the filter's σ² = (√2/4)² px²
+  const double det = J[0][0] * J[1][1] - J[0][1] * J[1][0];
+  const double a = J[0][0] * J[0][0] + J[0][1] * J[0][1] + var;
+  const double c = J[1][0] * J[1][0] + J[1][1] * J[1][1] + var;
+  const double bb = J[0][0] * J[1][0] + J[0][1] * J[1][1];
+  return std::abs(det) / std::sqrt(a * c - bb * bb);
+}
+
+}  // namespace
+
+TEST(Antialiasing, FactorMatchesTheProjectedJacobian) {
+  const Camera cam = test_camera(64);
+  const Batch b = random_batch(40, 0.001, 0.15);
+  const Tensor f = dama::render::antialiasing_factor(b.means, b.quats, b.scales, cam, 0.01);
+  ASSERT_EQ(f.sizes(), (at::IntArrayRef{40}));
+  double lo = 1, hi = 0;
+  for (int i = 0; i < 40; ++i) {
+    const double expected = reference_factor(b, i, cam);
+    EXPECT_NEAR(f[i].item<double>(), expected, 1e-6 * std::max(1.0, expected)) << "splat " << i;
+    lo = std::min(lo, expected);
+    hi = std::max(hi, expected);
+  }
+  EXPECT_LT(lo, 0.2);  // the batch spans sub-pixel to several-pixel splats
+  EXPECT_GT(hi, 0.9);
+}
+
+TEST(Antialiasing, LargeFaceOnSplatsKeepTheirOpacityAndEdgeOnOnesLoseIt) {
+  const Camera cam = dama::geometry::look_at({0, 0, 3}, {0, 0, 0}, {0, 1, 0}, 50.0, 64, 64);
+  // Identity quaternion: tangent axes x and y, facing the camera; rotated 90° about y: edge-on.
+  const auto means = at::zeros({2, 3}, at::kDouble);
+  const double r = std::sqrt(0.5);
+  const auto quats = at::tensor({1.0, 0.0, 0.0, 0.0, r, 0.0, r, 0.0}, at::kDouble).view({2, 4});
+  const auto scales = at::full({2, 2}, 0.3, at::kDouble);  // ~6 px at 3 m
+  const Tensor f = dama::render::antialiasing_factor(means, quats, scales, cam, 0.01);
+  EXPECT_GT(f[0].item<double>(), 0.99);
+  EXPECT_LT(f[1].item<double>(), 1e-6);
+}
+
+TEST(Antialiasing, GradientsMatchFiniteDifferences) {
+  const Camera cam = test_camera(64);
+  Batch b = random_batch(12, 0.003, 0.03);
+  for (Tensor* t : {&b.means, &b.quats, &b.scales}) t->requires_grad_(true);
+  const auto weights = at::rand({12}, at::kDouble);
+  const auto loss = [&](const Batch& x) {
+    return (dama::render::antialiasing_factor(x.means, x.quats, x.scales, cam, 0.01) * weights)
+        .sum();
+  };
+  loss(b).backward();
+  constexpr double h = 1e-6;
+  for (Tensor* t : {&b.means, &b.quats, &b.scales}) {
+    const Tensor analytic = t->grad().clone();
+    at::NoGradGuard no_grad;
+    auto flat = t->view(-1);
+    for (int64_t k = 0; k < flat.numel(); ++k) {
+      const double v = flat[k].item<double>();
+      flat[k] = v + h;
+      const double up = loss(b).item<double>();
+      flat[k] = v - h;
+      const double down = loss(b).item<double>();
+      flat[k] = v;
+      const double numeric = (up - down) / (2 * h);
+      EXPECT_NEAR(analytic.view(-1)[k].item<double>(), numeric,
+                  1e-5 * std::max(1.0, std::abs(numeric)))
+          << "element " << k;
+    }
+  }
+}
+
+TEST(Antialiasing, RasterizeScalesTheOpacitiesByTheFactor) {
+  const Camera cam = test_camera(32);
+  const Batch b = random_batch(30, 0.005, 0.08);
+  Splats s{b.means, b.quats, b.scales, at::full({30}, 0.8, at::kDouble),
+           at::rand({30, 3}, at::kDouble)};
+  RasterSettings on;
+  on.antialiased = true;
+  RasterSettings off;
+  off.antialiased = false;
+  Splats scaled = s;
+  scaled.opacities = s.opacities * dama::render::antialiasing_factor(b.means, b.quats, b.scales,
+                                                                     cam, on.near_plane);
+  const auto a = dama::render::rasterize(s, cam, on);
+  const auto c = dama::render::rasterize(scaled, cam, off);
+  EXPECT_TRUE(at::equal(a.features, c.features));
+  EXPECT_TRUE(at::equal(a.alpha, c.alpha));
+  EXPECT_FALSE(at::equal(a.alpha, dama::render::rasterize(s, cam, off).alpha));
+}
