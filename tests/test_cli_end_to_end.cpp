@@ -7,6 +7,7 @@
 #include <cstdlib>
 #include <filesystem>
 #include <fstream>
+#include <iterator>
 #include <sstream>
 #include <string>
 
@@ -77,4 +78,32 @@ TEST(Cli, HelpAndVersionExitZero) {
   const auto version = run("--version");
   EXPECT_EQ(version.status, 0);
   EXPECT_NE(version.output.find("dama"), std::string::npos);
+}
+
+// A reconstruction refused for bad input writes nothing, so the corrected command can run.
+TEST(Cli, ARefusedReconstructionLeavesNoOutput) {
+  const dama::test::TempDir dir("dama_cli_recon");
+  const fs::path data = dir / "data", out = dir / "avatar";
+  ASSERT_EQ(run("--quiet synth --subject 0 --res 32 --train-views 2 --test-views 1 --samples 200 "
+                "--out " +
+                data.string())
+                .status,
+            0);
+  const fs::path image = data / "images" / "train_000.png";
+  ASSERT_TRUE(fs::exists(image));
+  {  // Truncated: the header (checked when the dataset is read) is intact, the pixels are not.
+    std::ifstream in(image, std::ios::binary);
+    const std::string bytes{std::istreambuf_iterator<char>(in), std::istreambuf_iterator<char>()};
+    dama::test::write_bytes(image, bytes.substr(0, bytes.size() / 2));
+  }
+  expect_one_line_error(run("reconstruct --data " + data.string() + " --out " + out.string()),
+                        "train_000.png");
+  EXPECT_FALSE(fs::exists(out / "config.json"));
+  expect_one_line_error(run("reconstruct --data " + data.string() + " --out " + data.string()),
+                        "inside it");
+  expect_one_line_error(
+      run("reconstruct --data " + data.string() + " --out " + (data / "avatar").string()),
+      "inside it");
+  EXPECT_FALSE(fs::exists(data / "config.json"));
+  EXPECT_FALSE(fs::exists(data / "avatar"));
 }

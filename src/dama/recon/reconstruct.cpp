@@ -2,6 +2,7 @@
 
 #include <ATen/ATen.h>
 
+#include <algorithm>
 #include <chrono>
 #include <cmath>
 #include <tuple>
@@ -49,7 +50,19 @@ avatar::BodyReference body_reference(const io::Dataset& dataset, const Reconstru
   return ref;
 }
 
-void prepare_output(const ReconstructOptions& o) {
+// Refusals that need no input read: an existing avatar or interrupted run without --resume, an
+// unknown method, and an --out that is the dataset itself or inside it.
+void check_output(const ReconstructOptions& o) {
+  const auto absolute = [](const fs::path& p) {
+    const fs::path a = fs::weakly_canonical(p);
+    return a.filename().empty() ? a.parent_path() : a;  // "D/" as "D"
+  };
+  const fs::path data = absolute(o.data), out = absolute(o.out);
+  const auto [d, _] = std::mismatch(data.begin(), data.end(), out.begin(), out.end());
+  require(d != data.end(), o.out.string(),
+          "--out is the dataset folder or inside it; choose a folder outside " + o.data.string());
+  require(o.config.method == "dama" || o.config.method == "2dgs", "method",
+          "unknown method '" + o.config.method + "' (dama, 2dgs)");
   const fs::path marker = o.out / "avatar.json";
   require(
       o.resume || !fs::exists(marker), marker.string(),
@@ -57,6 +70,11 @@ void prepare_output(const ReconstructOptions& o) {
   const fs::path cfg = o.out / "config.json";
   require(o.resume || !fs::exists(cfg), cfg.string(),
           "an interrupted run is here; pass --resume to continue it or choose another --out");
+}
+
+// Called once every input has been read and checked, so a refused run writes nothing.
+void prepare_output(const ReconstructOptions& o) {
+  const fs::path cfg = o.out / "config.json";
   const Json current = config_to_json(o.config);
   if (o.resume && fs::exists(cfg)) {
     require(read_json(cfg) == current, cfg.string(),
@@ -151,11 +169,12 @@ void refine_body_fit(const TrainingData& data, const model::BodyRig& rig, const 
 
 ReconstructSummary reconstruct(const ReconstructOptions& o) {
   ReconstructSummary summary;
+  check_output(o);
   const io::Dataset dataset = io::read_dataset(o.data);
-  prepare_output(o);
   const TrainingData data = load_training_data(dataset, o.config.resolution);
   avatar::BodyReference ref = body_reference(dataset, o);
   const model::BodyRig rig = avatar::make_rig(ref, (o.data / "scene.json").string());
+  prepare_output(o);
   const Checkpointer checkpoints(o.out / "checkpoints", o.resume);
   if (o.config.method == "dama" && o.config.stage1.refine_body)
     refine_body_fit(data, rig, o.config, checkpoints, ref, summary);
@@ -178,8 +197,6 @@ ReconstructSummary reconstruct(const ReconstructOptions& o) {
     const auto& s3 = o.config.stage3;
     avatar = fit_plain_2dgs(ctx, s3, 4 * s3.iterations_per_layer + s3.joint_iterations);
   } else {
-    require(o.config.method == "dama", "method",
-            "unknown method '" + o.config.method + "' (dama, 2dgs)");
     avatar::FaceLabels face_labels;
     avatar = run_stages(ctx, o, summary, face_labels);
     avatar.face_labels = face_labels;
