@@ -69,6 +69,13 @@ TEST(Cli, UsageErrorsAreOneLine) {
   expect_one_line_error(run("transfer --from a --layer upper --to b --out c --res 100000"),
                         "--res");
   expect_one_line_error(run("montage --scale 1000 --out m.png a.png"), "--scale");
+  // Not-a-number and negative values where a finite amount is meant.
+  expect_one_line_error(run("mesh --avatar a --out o --inflate-mm nan"), "--inflate-mm");
+  expect_one_line_error(run("animate --avatar a --motion m.npz --out o --fps -30"), "--fps");
+  expect_one_line_error(run("animate --avatar a --motion m.npz --out o --fov nan"), "--fov");
+  expect_one_line_error(run("montage --scale nan --out m.png a.png"), "--scale");
+  expect_one_line_error(run("transfer --from a --layer upper --to b --out c --gap-mm inf"),
+                        "--gap-mm");
 }
 
 TEST(Cli, HelpAndVersionExitZero) {

@@ -38,7 +38,8 @@ void setup(CLI::App& cmd) {
       ->required();
   cmd.add_option("--out", args->out, "output directory")->required();
   cmd.add_option("--frames", args->frames, "a:b:step of the (resampled) motion (default all)");
-  cmd.add_option("--fps", args->fps, "resample the motion to this frame rate (default: keep)");
+  cmd.add_option("--fps", args->fps, "resample the motion to this frame rate (default: keep)")
+      ->check(dama::cli::finite_in(0, 1000));
   cmd.add_option("--translation", args->translation,
                  "relative (motion translation from its first frame, default) | none");
   cmd.add_option("--up", args->up, "the motion's world up axis: z (AMASS, default) | y");
@@ -47,7 +48,7 @@ void setup(CLI::App& cmd) {
   cmd.add_option("--azimuth", args->azimuth, "camera azimuth in degrees, 0 = front (default 0)");
   cmd.add_option("--elevation", args->elevation, "camera elevation in degrees (default 10)");
   cmd.add_option("--fov", args->fov, "horizontal field of view in degrees (default 40)")
-      ->check(CLI::Range(1.0, 179.0));
+      ->check(dama::cli::finite_in(1, 179));
   cmd.add_option("--orbit", args->orbit, "camera turns around the body over the sequence");
   cmd.add_option("--data", args->data, "dataset directory, for --camera");
   cmd.add_option("--camera", args->camera, "render from this dataset camera (fixed)");

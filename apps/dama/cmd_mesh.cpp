@@ -234,7 +234,8 @@ void setup(CLI::App& cmd) {
                "also write <layer>.glb: the garment at the bind pose, skinned to the body");
   cmd.add_option("--iterations", args->iterations, "Laplacian smoothing iterations (default 3)")
       ->check(CLI::NonNegativeNumber);
-  cmd.add_option("--inflate-mm", args->inflate_mm, "outward inflation, mm (default 2)");
+  cmd.add_option("--inflate-mm", args->inflate_mm, "outward inflation, mm (default 2)")
+      ->check(dama::cli::finite_in(0, 100));
   cmd.add_option("--clearance-mm", args->clearance_mm,
                  "required clearance to the body and lower layers, mm (default 0.5)")
       ->check(CLI::NonNegativeNumber);

@@ -43,7 +43,7 @@ void setup(CLI::App& app) {
   app.add_option("--out", o->out, "output PNG")->required();
   app.add_option("--cols", o->cols, "columns (default 4)");
   app.add_option("--scale", o->scale, "scale of every image (default 1)")
-      ->check(CLI::Range(0.01, 16.0));
+      ->check(dama::cli::finite_in(0.01, 16));
   app.add_option("--gap", o->gap, "pixels between cells (default 4)");
   app.callback([o] { run(*o); });
 }

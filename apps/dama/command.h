@@ -4,6 +4,7 @@
 // and `setup` adds its options and its callback to the CLI11 subcommand.
 #include <CLI/CLI.hpp>
 
+#include <cmath>
 #include <functional>
 #include <string>
 #include <vector>
@@ -25,5 +26,19 @@ struct Registration {
     registry().push_back({std::move(name), std::move(summary), std::move(setup)});
   }
 };
+
+// A finite number in [lo, hi]: CLI::Range lets NaN through (every comparison with it is false).
+inline CLI::Validator finite_in(double lo, double hi) {
+  const std::string range =
+      "[" + CLI::detail::to_string(lo) + " - " + CLI::detail::to_string(hi) + "]";
+  return CLI::Validator(
+      [lo, hi, range](std::string& text) -> std::string {
+        double v = 0;
+        if (!CLI::detail::lexical_cast(text, v)) return "not a number: " + text;
+        if (!std::isfinite(v) || v < lo || v > hi) return "value " + text + " not in " + range;
+        return {};
+      },
+      range);
+}
 
 }  // namespace dama::cli

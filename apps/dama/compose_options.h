@@ -2,6 +2,7 @@
 // Options shared by `dama transfer` and `dama layers`.
 #include <CLI/CLI.hpp>
 
+#include "command.h"
 #include "dama/compose/transfer.h"
 
 namespace dama::cli {
@@ -15,7 +16,8 @@ struct ComposeArgs {
 
 inline void add_compose_options(CLI::App& cmd, ComposeArgs& a) {
   cmd.add_option("--gap-mm", a.gap_mm,
-                 "gap between stacked layers in millimetres (default 2; 0 = the paper's rule)");
+                 "gap between stacked layers in millimetres (default 2; 0 = the paper's rule)")
+      ->check(dama::cli::finite_in(0, 100));
   cmd.add_option("--iterations", a.refine.iterations, "refinement iterations (default 200)");
   cmd.add_option("--views", a.refine.views, "refinement views around the body (default 12)");
   cmd.add_option("--res", a.refine.resolution, "refinement render size in pixels (default 256)")
