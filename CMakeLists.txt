@@ -4,6 +4,8 @@ project(dama VERSION 0.1.0 LANGUAGES CXX)
 option(DAMA_BUILD_TESTS "Build the GoogleTest suite" ON)
 option(DAMA_BUILD_BENCH "Build the Google Benchmark benches" ON)
 set(DAMA_CUDA "AUTO" CACHE STRING "Build the CUDA rasterizer backend: AUTO, ON or OFF")
+set(DAMA_PYTHON "AUTO" CACHE STRING
+    "Build the Python module (pybind11-dev and python3-torch): AUTO, ON or OFF")
 
 if(NOT CMAKE_BUILD_TYPE AND NOT CMAKE_CONFIGURATION_TYPES)
   set(CMAKE_BUILD_TYPE Release CACHE STRING "Build type" FORCE)
@@ -43,6 +45,9 @@ endif()
 
 include_directories(SYSTEM ${STB_INCLUDE_DIR} ${NANOFLANN_INCLUDE_DIR})
 add_compile_options(-Wall -Wextra -Wno-unused-parameter -Wno-sign-compare)
+# Every object is position independent, so that the module libraries also link into the Python
+# extension; one flag for every target keeps the shared precompiled header valid for all.
+add_compile_options(-fPIC)
 include(cmake/dama_module.cmake)
 
 # One precompiled libtorch header, reused by every module that includes libtorch.
@@ -67,6 +72,7 @@ dama_module(compose   DEPS dama_recon)
 dama_bundle_core()
 
 add_subdirectory(apps/dama)
+add_subdirectory(python)
 if(DAMA_BUILD_TESTS)
   enable_testing()
   add_subdirectory(tests)

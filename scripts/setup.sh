@@ -12,6 +12,7 @@ packages=(
   libtorch-dev nlohmann-json3-dev libcli11-dev libstb-dev libzip-dev zlib1g-dev
   libnanoflann-dev libassimp-dev libgtest-dev libgmock-dev libbenchmark-dev
   python3-numpy
+  python3-dev python3-torch pybind11-dev python3-pytest
 )
 
 missing=()
@@ -34,3 +35,12 @@ if [ ! -f "$build_dir/CMakeCache.txt" ]; then
   cmake -S . -B "$build_dir" -DCMAKE_BUILD_TYPE=Release
 fi
 cmake --build "$build_dir" -j "$jobs"
+
+# `import dama` for the system python3: a .pth file in its user site-packages naming the built
+# package's folder (or set PYTHONPATH=build/python yourself).
+if [ -f "$build_dir/python/dama/__init__.py" ]; then
+  user_site="$(/usr/bin/python3 -m site --user-site)"
+  mkdir -p "$user_site"
+  echo "$(cd "$build_dir/python" && pwd)" > "$user_site/dama-build.pth"
+  echo "setup: import dama works for /usr/bin/python3 ($user_site/dama-build.pth)"
+fi

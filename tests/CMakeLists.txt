@@ -45,3 +45,27 @@ foreach(src ${test_sources})
   gtest_discover_tests(${name} DISCOVERY_MODE PRE_TEST DISCOVERY_TIMEOUT 60
                        WORKING_DIRECTORY ${CMAKE_CURRENT_BINARY_DIR})
 endforeach()
+
+# tests/python/test_*.py: pytest files for the Python package, one CTest test each, run by the
+# interpreter the package is built for, with the dama executable beside it for comparisons.
+if(DAMA_PYTHON_PACKAGE_PARENT)
+  file(GLOB python_tests CONFIGURE_DEPENDS ${CMAKE_CURRENT_SOURCE_DIR}/python/test_*.py)
+  foreach(src ${python_tests})
+    get_filename_component(name ${src} NAME_WE)
+    add_test(NAME python.${name}
+             COMMAND ${DAMA_PYTHON_EXECUTABLE} -m pytest -q -p no:cacheprovider ${src})
+    # COST: started first, beside the longest C++ test, when CTest has no timings yet (CI).
+    set_tests_properties(python.${name} PROPERTIES COST 200
+                         ENVIRONMENT "PYTHONPATH=${DAMA_PYTHON_PACKAGE_PARENT};DAMA_EXECUTABLE=$<TARGET_FILE:dama>")
+  endforeach()
+endif()
+
+# The bad-input catalogue (tests/bad_inputs/): pytest through the system interpreter (numpy and
+# pytest from Debian), in two shards so that ctest -j 2 runs them side by side.
+foreach(shard 0 1)
+  add_test(NAME bad_inputs.shard${shard}
+           COMMAND /usr/bin/python3 -m pytest -q -p no:cacheprovider
+                   ${CMAKE_CURRENT_SOURCE_DIR}/bad_inputs/test_bad_inputs.py)
+  set_tests_properties(bad_inputs.shard${shard} PROPERTIES COST 150
+                       ENVIRONMENT "DAMA_SHARD=${shard}/2;DAMA_EXECUTABLE=$<TARGET_FILE:dama>")
+endforeach()

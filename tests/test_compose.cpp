@@ -156,8 +156,8 @@ TEST(Compose, WritingAnAvatarNeverLeavesAHalfWrittenDirectory) {
   compose::write_composed_avatar(out, b, small_rig(), {}, true);
   EXPECT_FALSE(fs::exists(out / "layers/upper.npz"));
   EXPECT_EQ(avatar::load_avatar(out).layers.size(), 1u);
-  EXPECT_FALSE(fs::exists(dir / "composed.partial"));
-  EXPECT_FALSE(fs::exists(dir / "composed.old"));
+  // Nothing else beside it: no temporary or previous folder left behind.
+  EXPECT_EQ(std::distance(fs::directory_iterator(dir.path()), fs::directory_iterator()), 1);
 }
 
 TEST(Compose, RefiningTheOnlyLayerAgainstItselfLeavesItInPlace) {

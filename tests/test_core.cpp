@@ -1,10 +1,14 @@
 #include <gtest/gtest.h>
 
 #include <fstream>
+#include <stdexcept>
+#include <string>
+#include <vector>
 
 #include "dama/core/atomic_write.h"
 #include "dama/core/error.h"
 #include "dama/core/json.h"
+#include "dama/core/paths.h"
 #include "dama/core/progress.h"
 #include "dama/core/rng.h"
 #include "support/test_support.h"
@@ -79,6 +83,48 @@ TEST(Progress, LineHasStageCountsRateEtaAndValues) {
   EXPECT_NE(line.find("5.00 it/s"), std::string::npos) << line;
   EXPECT_NE(line.find("ETA 00:30"), std::string::npos) << line;
   EXPECT_NE(line.find("loss=0.125"), std::string::npos) << line;
+}
+
+TEST(Progress, ObserverSeesEveryUpdateAndCanStopTheLoop) {
+  std::vector<std::string> seen;
+  set_progress_observer(
+      [&](const std::string& stage, long done, long total, const ProgressBar::Values& values) {
+        seen.push_back(stage + " " + std::to_string(done) + "/" + std::to_string(total) + " " +
+                       (values.empty() ? "" : values[0].first));
+        if (done == 3) throw std::runtime_error("stop");
+      });
+  int iterations = 0;
+  EXPECT_THROW(
+      {
+        ProgressBar bar("loop", 10);
+        for (long i = 0; i < 10; ++i, ++iterations) bar.update(i + 1, {{"loss", 1.0}});
+      },
+      std::runtime_error);
+  set_progress_observer({});
+  EXPECT_EQ(iterations, 2);
+  ASSERT_EQ(seen.size(), 3u);
+  EXPECT_EQ(seen[0], "loop 1/10 loss");
+  EXPECT_EQ(seen[2], "loop 3/10 loss");
+  ProgressBar("after", 2).update(1);  // no observer: nothing is called
+  EXPECT_EQ(seen.size(), 3u);
+}
+
+TEST(Paths, InsideTheirFolderOnly) {
+  test::TempDir dir;
+  std::filesystem::create_directories(dir / "root" / "images");
+  test::write_bytes(dir / "root" / "images" / "a.png", "x");
+  test::write_bytes(dir / "outside.png", "y");
+  const auto root = dir / "root";
+  EXPECT_EQ(path_inside(root, "images/a.png", "f"), root / "images" / "a.png");
+  EXPECT_EQ(path_inside(root, "images/not_yet.png", "f"), root / "images" / "not_yet.png");
+  EXPECT_DAMA_ERROR(path_inside(root, "../outside.png", "cameras[0].image"), "cameras[0].image");
+  EXPECT_DAMA_ERROR(path_inside(root, "images/../../outside.png", "f"), "without '..'");
+  EXPECT_DAMA_ERROR(path_inside(root, (dir / "outside.png").string(), "f"), "relative");
+  EXPECT_DAMA_ERROR(path_inside(root, "", "f"), "must be a path inside");
+  std::filesystem::create_symlink(dir / "outside.png", root / "images" / "link.png");
+  EXPECT_DAMA_ERROR(path_inside(root, "images/link.png", "f"), "symbolic link");
+  std::filesystem::create_symlink(root / "images" / "a.png", root / "images" / "inner.png");
+  EXPECT_NO_THROW(path_inside(root, "images/inner.png", "f"));
 }
 
 TEST(Rng, SameSeedSameStreamDerivedDiffers) {

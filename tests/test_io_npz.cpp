@@ -399,3 +399,29 @@ TEST(NpyCorrupt, TruncatedBadMagicAndBadHeaderNamed) {
   test::write_bytes(dir / "extra.npy", extra);
   EXPECT_DAMA_ERROR(io::read_npy(dir / "extra.npy"), "extra.npy");
 }
+
+// A header declaring a huge shape is refused from the sizes alone, before any allocation
+// (1e12 × 3 float32 would be 12 TB), in .npy files, in archives and when only inspecting.
+TEST(NpyCorrupt, AbsurdShapeRefusedBeforeAllocating) {
+  test::TempDir dir;
+  io::write_npy(dir / "ok.npy", at::zeros({4, 3}, at::kFloat));
+  std::string bytes = bytes_of(dir / "ok.npy");
+  const std::size_t at_shape = bytes.find("(4, 3)");
+  ASSERT_NE(at_shape, std::string::npos);
+  bytes.replace(at_shape, 6, "(1000000000000, 3)");
+  bytes.erase(bytes.find('\n', at_shape) - 12, 12);  // keep the header's padded length
+  test::write_bytes(dir / "huge.npy", bytes);
+  EXPECT_DAMA_ERROR(io::read_npy(dir / "huge.npy"), "more data than");
+  EXPECT_DAMA_ERROR(io::inspect_npy(dir / "huge.npy"), "huge.npy");
+  io::Npz npz;
+  npz.arrays["big"] = at::zeros({4, 3}, at::kFloat);
+  io::write_npz(dir / "ok.npz", npz, /*compress=*/false);
+  std::string zip = bytes_of(dir / "ok.npz");
+  const std::size_t in_zip = zip.find("(4, 3)");
+  ASSERT_NE(in_zip, std::string::npos);
+  zip.replace(in_zip, 6, "(9999999, 3)");
+  zip.erase(zip.find('\n', in_zip) - 6, 6);
+  test::write_bytes(dir / "huge.npz", zip);
+  EXPECT_DAMA_ERROR(io::read_npz(dir / "huge.npz"), "more data than");
+}
+

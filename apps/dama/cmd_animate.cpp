@@ -64,6 +64,7 @@ void setup(CLI::App& cmd) {
     dama::avatar::BodyReference body = avatar.body;
     if (!args->body_model.empty()) body.model_path = args->body_model;
     const auto rig = dama::avatar::make_rig(body, args->avatar + "/avatar.json");
+    dama::avatar::check_anchors(avatar, rig, args->avatar);
     dama::require(args->up == "z" || args->up == "y", "--up", "must be z or y");
     dama::animate::SequenceOptions so;
     if (!args->frames.empty()) so.frames = dama::animate::parse_frame_range(args->frames);

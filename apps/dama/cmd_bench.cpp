@@ -129,6 +129,7 @@ dama::Json run_one(const Args& a, int subject, const Variant& v) {
     s.fit_noise.rotation_deg *= a.fit_noise;
     s.fit_noise.shape *= a.fit_noise;
     s.fit_noise.translation *= a.fit_noise;
+    s.overwrite = true;  // a folder without synth.json is an unfinished one
     dama::synth::synthesize(s, data);
   }
   const fs::path run = fs::path(a.out) / "runs" / tag / v.name;

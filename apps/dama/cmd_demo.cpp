@@ -39,6 +39,7 @@ void synthesise_data(const Args& a, const fs::path& data) {
   dama::synth::SynthOptions s;
   s.subject = a.subject;
   s.resolution = a.res;
+  s.overwrite = true;  // a folder without synth.json is an unfinished one
   dama::synth::synthesize(s, data);
 }
 

@@ -66,6 +66,7 @@ void info_npy(std::ostream& out, const fs::path& path) {
 
 void info_ply(std::ostream& out, const fs::path& path) {
   const dama::io::PlyHeader h = dama::io::read_ply_header(path);
+  dama::io::read_ply_mesh(path);  // the whole file: counts, indices and values checked
   out << path.string() << ": PLY, " << dama::io::ply_format_name(h.format) << ", "
       << fs::file_size(path) << " bytes\n";
   for (const auto& c : h.comments) out << "  comment " << c << '\n';
@@ -106,6 +107,7 @@ void info_ply(std::ostream& out, const fs::path& path) {
 
 void info_obj(std::ostream& out, const fs::path& path) {
   const dama::io::MeshData m = dama::io::read_obj(path);
+  dama::require(m.vertices.size(0) > 0, path.string(), "no vertices: not an OBJ mesh");
   out << path.string() << ": OBJ mesh, " << m.vertices.size(0) << " vertices, " << m.faces.size(0)
       << " triangles" << (m.colors.defined() ? ", vertex colours" : "")
       << (m.normals.defined() ? ", normals" : "") << '\n';
@@ -113,6 +115,7 @@ void info_obj(std::ostream& out, const fs::path& path) {
 
 void info_image(std::ostream& out, const fs::path& path) {
   const dama::io::ImageInfo i = dama::io::read_image_info(path);
+  dama::io::read_image(path);  // decoded, so that a corrupt file is reported
   static const char* const kinds[] = {"", "grey", "grey+alpha", "RGB", "RGBA"};
   out << path.string() << ": image " << i.width << "x" << i.height << ", " << i.channels
       << " channel" << (i.channels == 1 ? "" : "s") << " ("

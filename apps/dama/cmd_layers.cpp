@@ -31,6 +31,7 @@ void setup(CLI::App& cmd) {
     dama::avatar::BodyReference body = avatar.body;
     if (!args->compose.body_model.empty()) body.model_path = args->compose.body_model;
     const auto rig = dama::avatar::make_rig(body, args->avatar + "/avatar.json");
+    dama::avatar::check_anchors(avatar, rig, args->avatar);
     const bool edits = !args->order.empty() || !args->remove.empty() || !args->refine.empty();
     dama::require(args->out.empty() == !edits, "layers",
                   edits ? "--order, --remove and --refine need --out"

@@ -149,14 +149,15 @@ void run(const Args& args) {
   if (!args.body_model.empty()) body.model_path = args.body_model;
   const dama::model::BodyRig rig =
       dama::avatar::make_rig(body, (fs::path(args.avatar) / "avatar.json").string());
-  const fs::path out = args.out.empty() ? fs::path(args.avatar) / "meshes" : fs::path(args.out);
-  std::error_code ec;
-  fs::create_directories(out, ec);  // fail before the work, not after it
-  dama::require(!ec, out.string(), "cannot create folder: " + ec.message());
+  dama::avatar::check_anchors(avatar, rig, args.avatar);
   const std::vector<int> layers =
       dama::avatar::garment_layer_indices(avatar, dama::compose::split_names(args.layers));
   dama::require(!layers.empty(), "--layers",
                 "the avatar has no garment layers (name skin or hair explicitly to mesh them)");
+  const fs::path out = args.out.empty() ? fs::path(args.avatar) / "meshes" : fs::path(args.out);
+  std::error_code ec;
+  fs::create_directories(out, ec);  // fail before the work, not after it
+  dama::require(!ec, out.string(), "cannot create folder: " + ec.message());
   dama::avatar::GarmentMeshOptions o;
   o.smoothing_iterations = args.iterations;
   o.inflation = args.inflate_mm / 1000;

@@ -1,4 +1,9 @@
 // dama montage: a grid of images (and label masks in display colours) for figures.
+#include <ATen/ATen.h>
+
+#include <algorithm>
+#include <cctype>
+#include <filesystem>
 #include <memory>
 
 #include "command.h"
@@ -30,9 +35,19 @@ at::Tensor load_cell(const std::string& path) {
 }
 
 void run(const Options& o) {
+  std::string ext = std::filesystem::path(o.out).extension().string();
+  std::transform(ext.begin(), ext.end(), ext.begin(),
+                 [](unsigned char c) { return std::tolower(c); });
+  const bool jpeg = ext == ".jpg" || ext == ".jpeg";
+  dama::require(jpeg || ext == ".png", o.out, "the montage is written as .png, .jpg or .jpeg");
   std::vector<at::Tensor> cells;
   for (const auto& path : o.inputs) cells.push_back(load_cell(path));
-  dama::io::write_png(o.out, dama::io::tile_images(cells, o.cols, o.scale, o.gap));
+  const at::Tensor montage = dama::io::tile_images(cells, o.cols, o.scale, o.gap);
+  if (jpeg) {
+    dama::io::write_jpeg(o.out, montage.index({"...", at::indexing::Slice(0, 3)}));
+  } else {
+    dama::io::write_png(o.out, montage);
+  }
 }
 
 void setup(CLI::App& app) {
@@ -40,7 +55,7 @@ void setup(CLI::App& app) {
   app.add_option("images", o->inputs,
                  "images in row-major order; label masks are drawn in label colours")
       ->required();
-  app.add_option("--out", o->out, "output PNG")->required();
+  app.add_option("--out", o->out, "output image (.png, or .jpg/.jpeg)")->required();
   app.add_option("--cols", o->cols, "columns (default 4)");
   app.add_option("--scale", o->scale, "scale of every image (default 1)")
       ->check(dama::cli::finite_in(0.01, 16));

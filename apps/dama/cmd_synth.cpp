@@ -68,6 +68,7 @@ void setup(CLI::App& app) {
                  "fitted body: translation noise, metres (default 0.005)");
   app.add_option("--samples", s.samples, "points per ground-truth sample cloud (default 100000)");
   app.add_option("--body-faces", s.body_faces, "built-in body template faces (default 30000)");
+  app.add_flag("--overwrite", s.overwrite, "replace an existing --out folder");
   app.callback([o] { run(*o); });
 }
 

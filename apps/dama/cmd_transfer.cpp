@@ -38,6 +38,8 @@ void setup(CLI::App& cmd) {
     dama::avatar::BodyReference body = target.body;
     if (!args->compose.body_model.empty()) body.model_path = args->compose.body_model;
     const auto rig = dama::avatar::make_rig(body, args->to + "/avatar.json");
+    dama::avatar::check_anchors(target, rig, args->to);
+    dama::avatar::check_anchors(source, rig, args->from);
     dama::compose::TransferOptions o;
     o.layer = args->layer;
     o.name = args->name;

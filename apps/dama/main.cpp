@@ -4,6 +4,8 @@
 #include <c10/util/Exception.h>
 
 #include <algorithm>
+#include <cstdio>
+#include <filesystem>
 #include <iostream>
 #include <string>
 #include <thread>
@@ -23,11 +25,36 @@ std::vector<Command>& registry() {
 
 namespace {
 
-// CLI11's messages may span lines; dama's errors are one line.
-std::string one_line(std::string message) {
-  std::replace(message.begin(), message.end(), '\n', ' ');
-  while (!message.empty() && message.back() == ' ') message.pop_back();
-  return message;
+// dama's errors are one printable line (CLI11's may span several): newlines become spaces, other
+// control characters and bytes that are not UTF-8 (a corrupt file's content quoted by a parser)
+// become \xNN.
+std::string one_line(const std::string& message) {
+  std::string out;
+  const auto byte = [&](std::size_t i) { return static_cast<unsigned char>(message[i]); };
+  for (std::size_t i = 0; i < message.size();) {
+    const unsigned char c = byte(i);
+    const std::size_t length = c < 0x80         ? 1
+                               : (c >> 5) == 6  ? 2
+                               : (c >> 4) == 14 ? 3
+                               : (c >> 3) == 30 ? 4
+                                                : 0;
+    bool valid = length > 0 && i + length <= message.size();
+    for (std::size_t k = 1; valid && k < length; ++k) valid = (byte(i + k) >> 6) == 2;
+    if (c == '\n' || c == '\r' || c == '\t') {
+      out += ' ';
+    } else if (!valid || c < 0x20 || c == 0x7f) {
+      char hex[8];
+      std::snprintf(hex, sizeof hex, "\\x%02x", c);
+      out += hex;
+      i += 1;
+      continue;
+    } else {
+      out.append(message, i, length);
+    }
+    i += length;
+  }
+  while (!out.empty() && out.back() == ' ') out.pop_back();
+  return out;
 }
 
 }  // namespace
@@ -72,13 +99,19 @@ int main(int argc, char** argv) {
     std::cerr << "dama: error: " << one_line(e.what()) << '\n';
     return 2;
   } catch (const dama::Error& e) {
-    std::cerr << "dama: error: " << e.what() << '\n';
+    std::cerr << "dama: error: " << one_line(e.what()) << '\n';
+    return 2;
+  } catch (const std::filesystem::filesystem_error& e) {
+    // A path the user named cannot be created or read (a file where a folder must go, no
+    // permission): bad input, named by its path.
+    std::cerr << "dama: error: " << one_line(e.path1().string() + ": " + e.code().message())
+              << '\n';
     return 2;
   } catch (const c10::Error& e) {  // without libtorch's backtrace
     std::cerr << "dama: internal error: " << one_line(e.what_without_backtrace()) << '\n';
     return 1;
   } catch (const std::exception& e) {
-    std::cerr << "dama: internal error: " << e.what() << '\n';
+    std::cerr << "dama: internal error: " << one_line(e.what()) << '\n';
     return 1;
   }
   return 0;

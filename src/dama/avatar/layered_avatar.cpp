@@ -7,6 +7,7 @@
 #include "dama/body/builtin.h"
 #include "dama/body/smplx.h"
 #include "dama/core/labels.h"
+#include "dama/core/paths.h"
 #include "dama/io/npz.h"
 #include "dama/model/clearance.h"
 
@@ -129,11 +130,15 @@ LayeredAvatar load_avatar(const fs::path& dir) {
   avatar.body.builtin_faces =
       json_get_or<std::int64_t>(body, "builtin_faces", 30000, src + ": body");
   avatar.body.subdivide = json_get_or<int>(body, "subdivide", 0, src + ": body");
-  avatar.body.params =
-      body::read_body_params_npz(dir / json_get<std::string>(body, "params", src + ": body"));
+  require(avatar.body.subdivide >= 0 && avatar.body.subdivide <= kMaxSubdivide,
+          src + ": body.subdivide", "must be in 0.." + std::to_string(kMaxSubdivide));
+  require(avatar.body.builtin_faces >= 1000 && avatar.body.builtin_faces <= 1000000,
+          src + ": body.builtin_faces", "must be in 1000..1000000");
+  avatar.body.params = body::read_body_params_npz(path_inside(
+      dir, json_get<std::string>(body, "params", src + ": body"), src + ": body.params"));
   if (body.contains("given_params") && body.at("given_params").is_string())
-    avatar.body.given_params =
-        body::read_body_params_npz(dir / body.at("given_params").get<std::string>());
+    avatar.body.given_params = body::read_body_params_npz(
+        path_inside(dir, body.at("given_params").get<std::string>(), src + ": body.given_params"));
   avatar.config = json_get_or<Json>(j, "config", Json::object(), src);
   if (fs::exists(dir / "face_labels.npz")) {
     const io::Npz npz = io::read_npz(dir / "face_labels.npz");
@@ -151,9 +156,12 @@ LayeredAvatar load_avatar(const fs::path& dir) {
     l.name = json_get<std::string>(layers[i], "name", field);
     l.label = label_from_name(json_get<std::string>(layers[i], "label", field), field);
     const auto param = model::mean_param_from_string(
-        json_get_or<std::string>(layers[i], "mean_param", "positive", field));
+        json_get_or<std::string>(layers[i], "mean_param", "positive", field),
+        field + ".mean_param");
     l.gaussians =
-        layer_from_npz(io::read_npz(dir / json_get<std::string>(layers[i], "file", field)), param);
+        layer_from_npz(io::read_npz(path_inside(
+                           dir, json_get<std::string>(layers[i], "file", field), field + ".file")),
+                       param);
     require(avatar.find(l.name) < 0, field, "duplicate layer name '" + l.name + "'");
     avatar.layers.push_back(std::move(l));
   }
@@ -176,6 +184,24 @@ body::BodyModel load_body_model(const BodyReference& ref, const std::string& sou
 
 model::BodyRig make_rig(const BodyReference& ref, const std::string& source) {
   return model::make_body_rig(load_body_model(ref, source), ref.subdivide);
+}
+
+void check_anchors(const LayeredAvatar& avatar, const model::BodyRig& rig,
+                   const std::string& source) {
+  const std::int64_t faces = rig.fine.num_faces();
+  for (const Layer& layer : avatar.layers) {
+    const at::Tensor& ids = layer.gaussians.face_id;
+    if (layer.gaussians.size() == 0) continue;
+    const std::int64_t lo = ids.min().item<std::int64_t>(), hi = ids.max().item<std::int64_t>();
+    require(lo >= 0 && hi < faces, source,
+            "layer '" + layer.name + "' anchors to faces " + std::to_string(lo) + ".." +
+                std::to_string(hi) + ", but the body has faces 0.." + std::to_string(faces - 1));
+  }
+  for (const at::Tensor* labels : {&avatar.face_labels.stage1, &avatar.face_labels.stage2}) {
+    require(!labels->defined() || labels->numel() == faces, source,
+            "face_labels.npz holds " + std::to_string(labels->defined() ? labels->numel() : 0) +
+                " labels for a body of " + std::to_string(faces) + " faces");
+  }
 }
 
 void restack(LayeredAvatar& avatar, const model::AnchorSurface& surface, double gap) {

@@ -51,6 +51,7 @@ struct LayeredAvatar {
 };
 
 constexpr int kAvatarVersion = 1;
+constexpr int kMaxSubdivide = 3;  // midpoint levels of the anchor body (each ×4 its faces)
 
 void save_avatar(const std::filesystem::path& dir, const LayeredAvatar& avatar);
 LayeredAvatar load_avatar(const std::filesystem::path& dir);
@@ -58,6 +59,10 @@ LayeredAvatar load_avatar(const std::filesystem::path& dir);
 // The body model named by the reference (built-in body, or SMPL-X from model_path).
 body::BodyModel load_body_model(const BodyReference& body, const std::string& source);
 model::BodyRig make_rig(const BodyReference& body, const std::string& source);
+// Throws dama::Error(source, ...) unless every layer's face ids and the stored face labels fit
+// the rig's anchor mesh (an avatar edited by hand, or anchored to another body).
+void check_anchors(const LayeredAvatar& avatar, const model::BodyRig& rig,
+                   const std::string& source);
 
 // Sets each layer's offset_base so that, on every face, it starts on top of the largest total
 // offset of the layers below it (REFERENCE.md §C "Stacking"), in the avatar's current order,

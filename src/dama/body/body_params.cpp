@@ -109,15 +109,50 @@ BodyParams from_pose165(const at::Tensor& pose, const at::Tensor& transl, const 
   return out;
 }
 
+const std::vector<std::string>& param_names() {
+  static const std::vector<std::string> names = [] {
+    std::vector<std::string> n;
+    for (const Field& f : fields()) n.push_back(f.name);
+    return n;
+  }();
+  return names;
+}
+
+at::Tensor* param_tensor(BodyParams& params, const std::string& name) {
+  for (const Field& f : fields()) {
+    if (name == f.name) return &(params.*f.member);
+  }
+  return nullptr;
+}
+
+std::string param_list() {
+  std::string list;
+  for (const std::string& n : param_names()) list += (list.empty() ? "" : ", ") + n;
+  return list;
+}
+
 BodyParams read_body_params_npz(const std::filesystem::path& path) {
   io::NpzReadOptions opts;
   opts.skip_object_arrays = true;
   const io::Npz npz = io::read_npz(path, opts);
   const std::string source = path.string();
-  BodyParams out;
-  for (const Field& f : fields()) {
-    if (npz.has(f.name)) out.*f.member = flat_float(npz.get(f.name), f, source + ": " + f.name);
+  for (const std::string& key : npz.skipped) {
+    BodyParams probe;
+    require(param_tensor(probe, key) == nullptr, source,
+            "array '" + key + "' is an object array (pickled Python objects); save it as numbers");
   }
+  BodyParams out;
+  bool any = false;
+  for (const Field& f : fields()) {
+    if (!npz.has(f.name)) continue;
+    out.*f.member = flat_float(npz.get(f.name), f, source + ": " + f.name);
+    any = true;
+  }
+  const bool motion_keys =
+      npz.has("trans") || npz.has("mocap_frame_rate") || npz.has("mocap_framerate");
+  require(any, source,
+          motion_keys ? "looks like an AMASS motion but has no 'poses' array"
+                      : "holds none of the body parameters (" + param_list() + ")");
   const auto g = npz.strings.find("gender");
   if (g != npz.strings.end()) out.gender = g->second;
   for (const auto& [key, value] : npz.arrays) {
@@ -140,6 +175,11 @@ void write_body_params_npz(const std::filesystem::path& path, const BodyParams& 
 
 BodyParams body_params_from_json(const Json& json, const std::string& source) {
   require(json.is_object(), source, "body parameters must be a JSON object");
+  for (const auto& [key, value] : json.items()) {
+    BodyParams probe;
+    require(key == "gender" || param_tensor(probe, key) != nullptr, source,
+            "unknown body parameter '" + key + "' (" + param_list() + ", gender)");
+  }
   BodyParams out;
   for (const Field& f : fields()) {
     if (!json.contains(f.name)) continue;

@@ -5,6 +5,7 @@
 
 #include <filesystem>
 #include <string>
+#include <vector>
 
 #include "dama/core/json.h"
 
@@ -32,6 +33,12 @@ struct BodyParams {
   // Throws dama::Error(source, ...) naming the field when a size is wrong or a value not finite.
   void validate(const std::string& source) const;
 };
+
+// The SMPL-X names of the parameter tensors, in body.npz order, and the tensor of a name
+// (nullptr for another name); param_list() is "betas, expression, ..., transl" for messages.
+const std::vector<std::string>& param_names();
+at::Tensor* param_tensor(BodyParams& params, const std::string& name);
+std::string param_list();
 
 // The same body (betas, expression, gender) in the zero pose at the origin: canonical space.
 BodyParams canonical_params(const BodyParams& params);

@@ -57,6 +57,8 @@ Motion read_amass_motion(const std::filesystem::path& path) {
                          : npz.has("mocap_framerate") ? "mocap_framerate"
                                                       : nullptr;
   require(rate_key != nullptr, src, "missing 'mocap_frame_rate' (or 'mocap_framerate')");
+  require(npz.get(rate_key).numel() == 1, src,
+          std::string("'") + rate_key + "' must hold one number");
   m.fps = npz.get(rate_key).to(at::kDouble).reshape({-1})[0].item<double>();
   require(std::isfinite(m.fps) && m.fps > 0, src,
           std::string("'") + rate_key + "' must be positive");

@@ -4,6 +4,7 @@
 #include <set>
 
 #include "dama/avatar/avatar_render.h"
+#include "dama/core/atomic_write.h"
 #include "dama/core/error.h"
 #include "dama/core/labels.h"
 
@@ -90,8 +91,20 @@ void reorder_layers(avatar::LayeredAvatar& avatar, const std::vector<std::string
   avatar.layers = std::move(layers);
 }
 
+model::AnchoredGaussians copy_gaussians(const model::AnchoredGaussians& g) {
+  model::AnchoredGaussians c = g;
+  for (at::Tensor* t : {&c.face_id, &c.bary_logits, &c.offset_raw, &c.offset_base, &c.local_xyz,
+                        &c.rot_rel, &c.log_scale, &c.opacity_logit, &c.features}) {
+    if (t->defined()) *t = t->detach().clone();
+  }
+  return c;
+}
+
 void remove_layer(avatar::LayeredAvatar& avatar, const std::string& name) {
-  avatar.layers.erase(avatar.layers.begin() + index_of(avatar, name));
+  const int i = index_of(avatar, name);
+  require(avatar.layers.size() > 1, "--remove",
+          "'" + name + "' is the avatar's last layer; an avatar keeps at least one");
+  avatar.layers.erase(avatar.layers.begin() + i);
 }
 
 std::vector<std::string> split_names(const std::string& text) {
@@ -109,29 +122,15 @@ std::vector<std::string> split_names(const std::string& text) {
 
 void write_composed_avatar(const fs::path& out, const avatar::LayeredAvatar& avatar,
                            const model::BodyRig& rig, const Json& report, bool overwrite) {
-  require(overwrite || !fs::exists(out), out.string(),
-          "exists already; choose another --out or pass --overwrite");
-  fs::path tmp = out;
-  tmp += ".partial";
-  fs::remove_all(tmp);
-  fs::create_directories(tmp);
-  avatar::save_avatar(tmp, avatar);
-  avatar::export_splats(avatar, model::pose_rig(rig, avatar.body.params).surface,
-                        tmp / "export" / "posed");
-  avatar::export_splats(avatar,
-                        model::pose_rig(rig, body::canonical_params(avatar.body.params)).surface,
-                        tmp / "export" / "canonical");
-  write_json(tmp / "compose.json", report);
-  if (fs::exists(out)) {
-    fs::path old = out;
-    old += ".old";
-    fs::remove_all(old);
-    fs::rename(out, old);
-    fs::rename(tmp, out);
-    fs::remove_all(old);
-  } else {
-    fs::rename(tmp, out);
-  }
+  write_folder_atomic(out, overwrite, [&](const fs::path& tmp) {
+    avatar::save_avatar(tmp, avatar);
+    avatar::export_splats(avatar, model::pose_rig(rig, avatar.body.params).surface,
+                          tmp / "export" / "posed");
+    avatar::export_splats(avatar,
+                          model::pose_rig(rig, body::canonical_params(avatar.body.params)).surface,
+                          tmp / "export" / "canonical");
+    write_json(tmp / "compose.json", report);
+  });
 }
 
 }  // namespace dama::compose

@@ -34,7 +34,10 @@ int insert_layer(avatar::LayeredAvatar& avatar, avatar::Layer layer, int positio
 // the whole order). Unknown or repeated names throw dama::Error naming the current layers.
 void reorder_layers(avatar::LayeredAvatar& avatar, const std::vector<std::string>& order);
 
-// Removes the named layer; unknown names throw.
+// A deep copy of a layer's Gaussians (detached, cloned tensors).
+model::AnchoredGaussians copy_gaussians(const model::AnchoredGaussians& g);
+
+// Removes the named layer; unknown names and the last layer throw.
 void remove_layer(avatar::LayeredAvatar& avatar, const std::string& name);
 
 // "a,b,c" → {"a","b","c"} (empty fields dropped).

@@ -17,15 +17,6 @@ namespace fs = std::filesystem;
 namespace dama::compose {
 namespace {
 
-model::AnchoredGaussians copy_gaussians(const model::AnchoredGaussians& g) {
-  model::AnchoredGaussians c = g;
-  for (at::Tensor* t : {&c.face_id, &c.bary_logits, &c.offset_raw, &c.offset_base, &c.local_xyz,
-                        &c.rot_rel, &c.log_scale, &c.opacity_logit, &c.features}) {
-    if (t->defined()) *t = t->detach().clone();
-  }
-  return c;
-}
-
 // <stem>_front.png and <stem>_back.png framed on `focus` (N,3), the moved layer's points.
 void write_previews(const fs::path& dir, const std::string& stem, const avatar::LayeredAvatar& a,
                     const model::AnchorSurface& s, const at::Tensor& focus) {
@@ -65,6 +56,9 @@ ComposeReport restack_and_refine(avatar::LayeredAvatar& avatar, const model::Bod
                                 refine_layer(avatar, i, before.at(name), posed.surface, options));
   }
   if (!refine.empty()) avatar::restack(avatar, posed.surface, gap);
+  // Restacking raises layers (by the gap, or onto a thicker layer below): keep them out of other
+  // body parts as reconstruction does.
+  avatar::keep_clear_of_the_body(avatar, posed);
   report.check = eval::check_pose(avatar, rig, posed);
   return report;
 }

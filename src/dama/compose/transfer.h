@@ -19,8 +19,9 @@ struct ComposeReport {
 
 // Restacks `avatar` in its own pose; then each named layer is refined towards the way it looked
 // before the restack (RefineOptions), and the avatar is restacked again so the layers above the
-// refined ones sit on their new offsets. refine: layer names (may be empty); gap: metres
-// between stacked layers (avatar::restack).
+// refined ones sit on their new offsets, and Gaussians that the raised offsets carry into another
+// body part are lowered (avatar::keep_clear_of_the_body). refine: layer names (may be empty); gap:
+// metres between stacked layers (avatar::restack).
 ComposeReport restack_and_refine(avatar::LayeredAvatar& avatar, const model::BodyRig& rig,
                                  const std::vector<std::string>& refine,
                                  const RefineOptions& options, double gap);

@@ -42,6 +42,36 @@ void write_atomic(const fs::path& path, const std::function<void(const fs::path&
   }
 }
 
+void write_folder_atomic(const fs::path& dir, bool overwrite,
+                         const std::function<void(const fs::path&)>& write) {
+  std::error_code ec;
+  const bool exists = fs::exists(dir, ec);
+  require(!exists || fs::is_directory(dir, ec), dir.string(), "exists and is not a folder");
+  require(overwrite || !exists || fs::is_empty(dir, ec), dir.string(),
+          "exists already; choose another --out or pass --overwrite");
+  const fs::path parent = dir.parent_path();
+  if (!parent.empty()) {
+    fs::create_directories(parent, ec);
+    require(!ec, parent.string(), "cannot create folder: " + ec.message());
+  }
+  const fs::path tmp = temporary_sibling(dir);
+  try {
+    fs::create_directory(tmp);
+    write(tmp);
+    if (fs::exists(dir)) {
+      const fs::path old = temporary_sibling(dir);
+      fs::rename(dir, old);
+      fs::rename(tmp, dir);
+      fs::remove_all(old, ec);
+    } else {
+      fs::rename(tmp, dir);
+    }
+  } catch (...) {
+    fs::remove_all(tmp, ec);
+    throw;
+  }
+}
+
 void write_file_atomic(const fs::path& path, const std::string& bytes) {
   write_atomic(path, [&](const fs::path& tmp) {
     std::ofstream out(tmp, std::ios::binary);

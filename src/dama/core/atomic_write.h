@@ -14,6 +14,13 @@ namespace dama {
 void write_atomic(const std::filesystem::path& path,
                   const std::function<void(const std::filesystem::path& tmp_path)>& write);
 
+// A whole folder: calls write(tmp_dir) on a new, empty temporary folder beside `dir`, then moves
+// it into place. An existing `dir` that is not empty is refused (dama::Error naming it) unless
+// `overwrite`, and is then replaced only once the new folder is complete. On any exception the
+// temporary folder is removed and `dir` is untouched.
+void write_folder_atomic(const std::filesystem::path& dir, bool overwrite,
+                         const std::function<void(const std::filesystem::path& tmp_dir)>& write);
+
 // Convenience: the whole file content at once.
 void write_file_atomic(const std::filesystem::path& path, const std::string& bytes);
 

@@ -24,7 +24,16 @@ std::string format_seconds(double s) {
   return buf;
 }
 
+ProgressObserver& progress_observer() {
+  static ProgressObserver observer;
+  return observer;
+}
+
 }  // namespace
+
+void set_progress_observer(ProgressObserver observer) {
+  progress_observer() = std::move(observer);
+}
 
 ProgressBar::ProgressBar(std::string stage, long total, double line_interval_s)
     : stage_(std::move(stage)),
@@ -59,6 +68,7 @@ std::string ProgressBar::format_line(const std::string& stage, long done, long t
 void ProgressBar::update(long done, const Values& values) {
   done_ = done;
   if (!values.empty()) values_ = values;
+  if (progress_observer()) progress_observer()(stage_, done, total_, values_);
   if (!log_enabled(LogLevel::kInfo)) return;
   const auto now = Clock::now();
   const double since_draw = std::chrono::duration<double>(now - last_draw_).count();

@@ -3,6 +3,7 @@
 // On a terminal it redraws one line; elsewhere (logs, CI) it prints a line every few seconds.
 // Silent when the log level is below kInfo (--quiet).
 #include <chrono>
+#include <functional>
 #include <string>
 #include <utility>
 #include <vector>
@@ -41,5 +42,13 @@ class ProgressBar {
   Clock::time_point start_;
   Clock::time_point last_draw_;
 };
+
+// A process-wide observer of every ProgressBar::update, whatever the log level (the Python
+// bindings' progress callbacks): called on the updating thread, between iterations; an exception
+// it throws propagates out of the observed loop, which is how a caller stops a long run (its
+// checkpoints stay on disk). An empty function removes it.
+using ProgressObserver = std::function<void(const std::string& stage, long done, long total,
+                                            const ProgressBar::Values& values)>;
+void set_progress_observer(ProgressObserver observer);
 
 }  // namespace dama

@@ -147,6 +147,7 @@ EvalResult evaluate(const avatar::LayeredAvatar& avatar, const fs::path& data,
   avatar::BodyReference body = avatar.body;
   if (!o.body_model_path.empty()) body.model_path = o.body_model_path;
   const model::BodyRig rig = avatar::make_rig(body, "avatar.json");
+  avatar::check_anchors(avatar, rig, "avatar");
   const model::PosedRig posed = model::pose_rig(rig, avatar.body.params);
   EvalResult r;
 

@@ -7,6 +7,7 @@
 
 #include "dama/core/error.h"
 #include "dama/core/labels.h"
+#include "dama/core/paths.h"
 #include "dama/io/image.h"
 #include "dama/io/npz.h"
 
@@ -171,6 +172,12 @@ geometry::Camera camera_from_json(const Json& j, const std::string& field) {
   geometry::Camera cam;
   cam.name = json_get<std::string>(j, "name", field);
   require(!cam.name.empty(), field + ".name", "must not be empty");
+  for (const char* key : {"width", "height"}) {
+    if (j.contains(key) && j.at(key).is_number_float()) {
+      throw Error(field + "." + key,
+                  "must be an integer number of pixels, not " + j.at(key).dump());
+    }
+  }
   cam.width = json_get<int>(j, "width", field);
   cam.height = json_get<int>(j, "height", field);
   cam.K = read_matrix<9>(j, "K", 3, 3, field);
@@ -255,9 +262,14 @@ Dataset read_dataset(const fs::path& dir) {
 
   for (int i = 0; i < static_cast<int>(d.views.size()); ++i) {
     const std::string field = "cameras[" + std::to_string(i) + "]";
+    path_inside(d.root, d.views[i].image, source + ": " + field + ".image");
+    if (!d.views[i].mask.empty()) {
+      path_inside(d.root, d.views[i].mask, source + ": " + field + ".mask");
+    }
     check_image(d, i, field);
     check_mask(d, i, field);
   }
+  path_inside(d.root, d.body.params, source + ": body.params");
   check_body_params(d);
   return d;
 }

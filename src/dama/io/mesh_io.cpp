@@ -261,6 +261,11 @@ MeshData read_ply_mesh(const fs::path& path) {
   MeshData mesh;
   mesh.vertices = stack_columns(vd.scalars.at("x"), vd.scalars.at("y"), vd.scalars.at("z"), 1.0f);
   const std::int64_t v = vd.count;
+  const at::Tensor bad = at::isfinite(mesh.vertices).all(1).logical_not().nonzero();
+  require(bad.size(0) == 0, source,
+          bad.size(0) ? "vertex " + std::to_string(bad[0][0].item<std::int64_t>()) +
+                            " has a non-finite coordinate"
+                      : "");
   if (vd.scalars.count("nx") && vd.scalars.count("ny") && vd.scalars.count("nz")) {
     mesh.normals =
         stack_columns(vd.scalars.at("nx"), vd.scalars.at("ny"), vd.scalars.at("nz"), 1.0f);

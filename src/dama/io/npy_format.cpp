@@ -337,7 +337,8 @@ std::string shape_string(const std::vector<std::int64_t>& shape) {
   return s + ")";
 }
 
-Header read_header(const ReadFn& read, const std::string& source, const std::string& what) {
+Header read_header(const ReadFn& read, const std::string& source, const std::string& what,
+                   std::uint64_t total_bytes) {
   unsigned char start[kMagicLen + 2];
   read_exact(read, start, sizeof start, source, what, "npy header");
   if (std::memcmp(start, kMagic, kMagicLen) != 0) {
@@ -364,6 +365,25 @@ Header read_header(const ReadFn& read, const std::string& source, const std::str
     if (d < 0) throw Error(source, prefix(what) + "negative dimension in shape");
   }
   parse_descr(h, source, what);
+  if (total_bytes != kUnknownSize && h.kind != 'O') {
+    const std::uint64_t header_bytes = sizeof start + (major == 1 ? 2 : 4) + len;
+    const std::uint64_t available = total_bytes > header_bytes ? total_bytes - header_bytes : 0;
+    // Dimension by dimension, so that a huge shape cannot overflow the product.
+    const bool empty = std::find(h.shape.begin(), h.shape.end(), 0) != h.shape.end();
+    std::uint64_t needed = empty ? 0 : static_cast<std::uint64_t>(std::max(h.item_size, 0));
+    bool fits = true;
+    for (std::int64_t d : h.shape) {
+      if (empty || !fits) break;
+      fits = needed <= available / static_cast<std::uint64_t>(d);
+      needed *= static_cast<std::uint64_t>(d);
+    }
+    if (!fits || needed > available) {
+      throw Error(source, prefix(what) + "the header declares shape " + shape_string(h.shape) +
+                              " of dtype '" + h.descr + "', more data than the " +
+                              std::to_string(available) +
+                              " bytes that follow it (truncated file or corrupt header)");
+    }
+  }
   return h;
 }
 

@@ -26,7 +26,11 @@ struct Header {
 };
 
 // Reads the magic, version and header dict. `what` prefixes errors ("array 'betas'").
-Header read_header(const ReadFn& read, const std::string& source, const std::string& what);
+// total_bytes: the size of the whole .npy (file or archive member) when known; a header whose
+// shape needs more data than follows it is refused here, before anything is allocated.
+constexpr std::uint64_t kUnknownSize = ~std::uint64_t{0};
+Header read_header(const ReadFn& read, const std::string& source, const std::string& what,
+                   std::uint64_t total_bytes = kUnknownSize);
 
 // The value an .npy body decodes to: a tensor, or a string for string dtypes.
 struct Value {

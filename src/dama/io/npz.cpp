@@ -89,7 +89,9 @@ class ZipArchive {
         }
         return static_cast<std::size_t>(got);
       };
-      const npy::Header header = npy::read_header(read, source_, array_what(key));
+      const std::uint64_t size =
+          (st.valid & ZIP_STAT_SIZE) ? static_cast<std::uint64_t>(st.size) : npy::kUnknownSize;
+      const npy::Header header = npy::read_header(read, source_, array_what(key), size);
       visit(key, header, read);
     }
   }
@@ -215,7 +217,7 @@ at::Tensor read_npy(const fs::path& path) {
     require(!in.bad(), source, "read failed");
     return static_cast<std::size_t>(in.gcount());
   };
-  const npy::Header header = npy::read_header(read, source, "");
+  const npy::Header header = npy::read_header(read, source, "", fs::file_size(path));
   npy::Value value = npy::read_body(header, read, source, "");
   require(!value.is_string, source, "holds a string (dtype '" + header.descr + "'), not an array");
   expect_end(read, source, "");
@@ -242,7 +244,7 @@ NpyInfo inspect_npy(const fs::path& path) {
     in.read(static_cast<char*>(dst), static_cast<std::streamsize>(n));
     return static_cast<std::size_t>(in.gcount());
   };
-  const npy::Header h = npy::read_header(read, path.string(), "");
+  const npy::Header h = npy::read_header(read, path.string(), "", fs::file_size(path));
   return {"", h.descr, h.shape, h.fortran_order};
 }
 

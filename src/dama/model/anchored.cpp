@@ -10,12 +10,11 @@
 
 namespace dama::model {
 
-MeanParam mean_param_from_string(const std::string& name) {
+MeanParam mean_param_from_string(const std::string& name, const std::string& source) {
   if (name == "positive") return MeanParam::kPositive;
   if (name == "signed") return MeanParam::kSigned;
   if (name == "free") return MeanParam::kFree;
-  throw Error("--mean-param",
-              "unknown mean parameterisation '" + name + "' (positive, signed, free)");
+  throw Error(source, "unknown mean parameterisation '" + name + "' (positive, signed, free)");
 }
 
 std::string to_string(MeanParam param) {

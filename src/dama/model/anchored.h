@@ -15,7 +15,9 @@ namespace dama::model {
 // The paper's Table 3 ablation: barycentric + positive offset (ours), barycentric + signed offset,
 // or a free position per Gaussian (stored in its face's frame, so it still follows the body).
 enum class MeanParam { kPositive, kSigned, kFree };
-MeanParam mean_param_from_string(const std::string& name);  // "positive" | "signed" | "free"
+MeanParam mean_param_from_string(
+    const std::string& name,
+    const std::string& source = "--mean-param");  // "positive" | "signed" | "free"
 std::string to_string(MeanParam param);
 
 // The posed body surface the Gaussians are anchored to.

@@ -1,6 +1,9 @@
 #include "dama/recon/config.h"
 
 #include <algorithm>
+#include <cmath>
+
+#include "dama/avatar/layered_avatar.h"
 
 namespace dama::recon {
 
@@ -91,17 +94,65 @@ ReconConfig preset_config(const std::string& name) {
   throw Error("--preset", "unknown preset '" + name + "' (paper, fast, test)");
 }
 
+namespace {
+
+void require_non_negative_numbers(const Json& j, const std::string& source,
+                                  const std::string& path) {
+  for (const auto& [key, value] : j.items()) {
+    const std::string where = path.empty() ? key : path + "." + key;
+    if (value.is_object()) require_non_negative_numbers(value, source, where);
+    if (!value.is_number()) continue;
+    const double v = value.get<double>();
+    require(std::isfinite(v) && v >= 0, source,
+            "'" + where + "' must be a finite number ≥ 0, not " + value.dump());
+  }
+}
+
+}  // namespace
+
+void validate_config(const ReconConfig& c, const std::string& source) {
+  require_non_negative_numbers(config_to_json(c), source, "");
+  const auto check = [&](bool ok, const std::string& key, const std::string& rule) {
+    require(ok, source, "'" + key + "' " + rule);
+  };
+  check(c.resolution == 0 || (c.resolution >= 16 && c.resolution <= 8192), "resolution",
+        "must be 0 (the data's) or in 16..8192");
+  check(c.subdivide <= avatar::kMaxSubdivide, "subdivide",
+        "must be in 0.." + std::to_string(avatar::kMaxSubdivide));
+  check(c.mean_param == "positive" || c.mean_param == "signed" || c.mean_param == "free",
+        "mean_param", "must be positive, signed or free, not '" + c.mean_param + "'");
+  check(c.method == "dama" || c.method == "2dgs", "method",
+        "must be dama or 2dgs, not '" + c.method + "'");
+  check(c.checkpoint_every >= 1, "checkpoint_every", "must be ≥ 1");
+  check(c.stage1.iterations >= 1, "stage1.iterations", "must be ≥ 1");
+  check(c.stage1.neighbours >= 1, "stage1.neighbours", "must be ≥ 1");
+  check(c.stage1.label_smoothness_from <= 1, "stage1.label_smoothness_from", "must be in 0..1");
+  check(c.stage1.body_views_per_iteration >= 1, "stage1.body_views_per_iteration", "must be ≥ 1");
+  check(c.stage1.body_skin_pixels >= 1, "stage1.body_skin_pixels", "must be ≥ 1");
+  check(c.stage1.body_pose_sigma_deg > 0 && c.stage1.body_translation_sigma > 0,
+        "stage1.body_pose_sigma_deg/body_translation_sigma", "must be > 0");
+  check(c.stage3.copies_garment >= 1, "stage3.copies_garment", "must be ≥ 1");
+  check(c.stage3.copies_skin >= 1, "stage3.copies_skin", "must be ≥ 1");
+  check(c.stage3.thin_scale > 0, "stage3.thin_scale", "must be > 0");
+  check(c.stage3.hull_fraction <= 1, "stage3.hull_fraction", "must be in 0..1");
+  check(c.stage3.initial_opacity > 0 && c.stage3.initial_opacity < 1, "stage3.initial_opacity",
+        "must be in (0, 1)");
+}
+
 ReconConfig config_from_json(const Json& j, ReconConfig base, const std::string& source) {
   require(j.is_object(), source, "configuration must be a JSON object");
   const Json known = base;
   check_known_keys(j, known, source, "");
   Json merged = known;
   merged.merge_patch(j);
+  ReconConfig config;
   try {
-    return merged.get<ReconConfig>();
+    config = merged.get<ReconConfig>();
   } catch (const nlohmann::json::exception& e) {
     throw Error(source, std::string("invalid configuration value: ") + e.what());
   }
+  validate_config(config, source);
+  return config;
 }
 
 Json config_to_json(const ReconConfig& config) {

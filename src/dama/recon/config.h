@@ -101,4 +101,10 @@ ReconConfig preset_config(const std::string& name);
 ReconConfig config_from_json(const Json& j, ReconConfig base, const std::string& source);
 Json config_to_json(const ReconConfig& config);
 
+// Throws dama::Error naming `source` and the key for a value no run can use: a negative or
+// non-finite number (no key may be negative), no Gaussian per face, a resolution outside
+// 16..8192 (0: the data's), a subdivision beyond kMaxSubdivide, an unknown mean parameterisation
+// or method, fractions and opacities outside their ranges.
+void validate_config(const ReconConfig& config, const std::string& source);
+
 }  // namespace dama::recon

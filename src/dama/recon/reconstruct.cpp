@@ -61,8 +61,7 @@ void check_output(const ReconstructOptions& o) {
   const auto [d, _] = std::mismatch(data.begin(), data.end(), out.begin(), out.end());
   require(d != data.end(), o.out.string(),
           "--out is the dataset folder or inside it; choose a folder outside " + o.data.string());
-  require(o.config.method == "dama" || o.config.method == "2dgs", "method",
-          "unknown method '" + o.config.method + "' (dama, 2dgs)");
+  validate_config(o.config, "configuration");
   const fs::path marker = o.out / "avatar.json";
   require(
       o.resume || !fs::exists(marker), marker.string(),
@@ -172,6 +171,11 @@ ReconstructSummary reconstruct(const ReconstructOptions& o) {
   check_output(o);
   const io::Dataset dataset = io::read_dataset(o.data);
   const TrainingData data = load_training_data(dataset, o.config.resolution);
+  require(std::any_of(
+              data.train.begin(), data.train.end(),
+              [](const View& v) { return v.mask.defined() && (v.mask > 0).any().item<bool>(); }),
+          (o.data / "masks").string(),
+          "every training mask is background: there is no subject to reconstruct");
   avatar::BodyReference ref = body_reference(dataset, o);
   const model::BodyRig rig = avatar::make_rig(ref, (o.data / "scene.json").string());
   prepare_output(o);

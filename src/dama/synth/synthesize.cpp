@@ -7,6 +7,8 @@
 #include <chrono>
 
 #include "dama/body/builtin.h"
+#include "dama/core/atomic_write.h"
+#include "dama/core/error.h"
 #include "dama/core/json.h"
 #include "dama/core/labels.h"
 #include "dama/core/log.h"
@@ -91,12 +93,8 @@ at::Tensor body_face_labels(const DressedAvatar& avatar, int64_t coarse_faces) {
   return labels;
 }
 
-}  // namespace
-
-SynthReport synthesize(const SynthOptions& o, const fs::path& out) {
-  require(o.resolution >= 16 && o.resolution <= 8192, "--res", "resolution must be in 16..8192");
-  require(o.supersample >= 1 && o.supersample <= 8, "--supersample", "must be in 1..8");
-  require(o.samples >= 0, "--samples", "must not be negative");
+// Everything synthesize() writes, into the folder `out`.
+SynthReport synthesize_into(const SynthOptions& o, const fs::path& out) {
   SynthReport report;
   const SubjectSpec subject = make_subject(o.subject, o.seed);
   report.subject = subject.summary();
@@ -216,6 +214,18 @@ SynthReport synthesize(const SynthOptions& o, const fs::path& out) {
   io::write_scene_json(dataset);
   report.seconds_write = seconds_since(t);
   io::read_dataset(out);  // self-check: the dataset must validate
+  return report;
+}
+
+}  // namespace
+
+SynthReport synthesize(const SynthOptions& o, const fs::path& out) {
+  require(o.resolution >= 16 && o.resolution <= 8192, "--res", "resolution must be in 16..8192");
+  require(o.supersample >= 1 && o.supersample <= 8, "--supersample", "must be in 1..8");
+  require(o.samples >= 0, "--samples", "must not be negative");
+  SynthReport report;
+  write_folder_atomic(out, o.overwrite,
+                      [&](const fs::path& tmp) { report = synthesize_into(o, tmp); });
   return report;
 }
 

@@ -27,6 +27,7 @@ struct SynthOptions {
   int64_t samples = 100000;    // points per samples_*.ply (before the visibility filter of full)
   int64_t body_faces = 30000;  // built-in body template size
   DressOptions dress;
+  bool overwrite = false;  // replace an existing, non-empty output folder
 };
 
 struct SynthReport {
@@ -38,6 +39,8 @@ struct SynthReport {
   double seconds_body = 0, seconds_dress = 0, seconds_render = 0, seconds_write = 0;
 };
 
+// Written under a temporary name beside out_dir and renamed into place when complete; an
+// existing non-empty out_dir is refused unless options.overwrite.
 SynthReport synthesize(const SynthOptions& options, const std::filesystem::path& out_dir);
 
 }  // namespace dama::synth
