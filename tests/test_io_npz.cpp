@@ -424,4 +424,3 @@ TEST(NpyCorrupt, AbsurdShapeRefusedBeforeAllocating) {
   test::write_bytes(dir / "huge.npz", zip);
   EXPECT_DAMA_ERROR(io::read_npz(dir / "huge.npz"), "more data than");
 }
-
