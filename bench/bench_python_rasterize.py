@@ -7,6 +7,7 @@ the extension (dama._dama._time_rasterize), the Python side calls dama.rasterize
 module's import time (a fresh interpreter, `import dama`, torch included and alone).
 """
 import argparse
+import os
 import subprocess
 import sys
 import time
@@ -42,19 +43,21 @@ def main():
     parser.add_argument("--splats", type=int, default=20000)
     parser.add_argument("--res", type=int, default=256)
     parser.add_argument("--repeats", type=int, default=20)
+    parser.add_argument("--threads", type=int, default=os.cpu_count(),
+                        help="torch threads (default: every core, as the dama command uses)")
     args = parser.parse_args()
+    torch.set_num_threads(args.threads)
     tensors, camera = scene(args.splats, args.res)
     for _ in range(3):
         dama.rasterize(*tensors, camera)  # warm-up
-    cpp = min(dama._dama._time_rasterize(*tensors, camera, repeats=args.repeats)
-              for _ in range(3))
-    py = []
-    for _ in range(3):
+    # Interleaved rounds, the best of each side: a busy machine slows both alike.
+    cpp, py = float("inf"), float("inf")
+    for _ in range(5):
+        cpp = min(cpp, dama._dama._time_rasterize(*tensors, camera, repeats=args.repeats))
         start = time.perf_counter()
         for _ in range(args.repeats):
             dama.rasterize(*tensors, camera)
-        py.append((time.perf_counter() - start) / args.repeats)
-    py = min(py)
+        py = min(py, (time.perf_counter() - start) / args.repeats)
     print(f"rasterize forward, {args.splats} splats, {args.res}x{args.res}, "
           f"{torch.get_num_threads()} threads:")
     print(f"  C++ {1e3 * cpp:.2f} ms/call, Python {1e3 * py:.2f} ms/call, "
