@@ -2,6 +2,8 @@
 
 #include <ATen/ATen.h>
 
+#include <algorithm>
+
 #include <vector>
 
 #include "dama/core/error.h"
@@ -131,14 +133,22 @@ std::string param_list() {
   return list;
 }
 
+namespace {
+
+bool is_param_name(const std::string& name) {
+  const auto& names = param_names();
+  return std::find(names.begin(), names.end(), name) != names.end();
+}
+
+}  // namespace
+
 BodyParams read_body_params_npz(const std::filesystem::path& path) {
   io::NpzReadOptions opts;
   opts.skip_object_arrays = true;
   const io::Npz npz = io::read_npz(path, opts);
   const std::string source = path.string();
   for (const std::string& key : npz.skipped) {
-    BodyParams probe;
-    require(param_tensor(probe, key) == nullptr, source,
+    require(!is_param_name(key), source,
             "array '" + key + "' is an object array (pickled Python objects); save it as numbers");
   }
   BodyParams out;
@@ -176,8 +186,7 @@ void write_body_params_npz(const std::filesystem::path& path, const BodyParams& 
 BodyParams body_params_from_json(const Json& json, const std::string& source) {
   require(json.is_object(), source, "body parameters must be a JSON object");
   for (const auto& [key, value] : json.items()) {
-    BodyParams probe;
-    require(key == "gender" || param_tensor(probe, key) != nullptr, source,
+    require(key == "gender" || is_param_name(key), source,
             "unknown body parameter '" + key + "' (" + param_list() + ", gender)");
   }
   BodyParams out;
