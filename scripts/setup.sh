@@ -11,9 +11,12 @@ packages=(
   build-essential cmake pkg-config ccache
   libtorch-dev nlohmann-json3-dev libcli11-dev libstb-dev libzip-dev zlib1g-dev
   libnanoflann-dev libassimp-dev libgtest-dev libgmock-dev libbenchmark-dev
+  libcpp-httplib-dev chromium
   python3-numpy
   python3-dev python3-torch pybind11-dev python3-pytest
 )
+# Node.js for the viewer's packages (npm ci) and its browser test; Debian's unless one is there.
+command -v npm > /dev/null || packages+=(nodejs npm)
 
 missing=()
 for p in "${packages[@]}"; do
@@ -25,6 +28,14 @@ if ((${#missing[@]})); then
   [ "$(id -u)" -eq 0 ] || sudo_cmd=(sudo)
   "${sudo_cmd[@]}" apt-get update -qq
   DEBIAN_FRONTEND=noninteractive "${sudo_cmd[@]}" apt-get install -y -qq --no-install-recommends "${missing[@]}"
+fi
+
+# The viewer's pinned npm packages (three, gaussian-splats-3d; puppeteer-core for its test),
+# installed again only when package-lock.json changed.
+if ! cmp -s viewer/package-lock.json viewer/node_modules/.dama-installed-lock 2> /dev/null; then
+  echo "setup: installing the viewer's npm packages (npm ci in viewer/)"
+  (cd viewer && npm ci --no-audit --no-fund --loglevel=error)
+  cp viewer/package-lock.json viewer/node_modules/.dama-installed-lock
 fi
 
 [ "${DAMA_SETUP_NO_BUILD:-0}" = 1 ] && exit 0

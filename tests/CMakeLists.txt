@@ -69,3 +69,20 @@ foreach(shard 0 1)
   set_tests_properties(bad_inputs.shard${shard} PROPERTIES COST 150
                        ENVIRONMENT "DAMA_SHARD=${shard}/2;DAMA_EXECUTABLE=$<TARGET_FILE:dama>")
 endforeach()
+
+# `dama view` in a real browser (tests/viewer/): a fixture avatar made by the `dama` executable,
+# then node's test runner driving Debian's chromium through puppeteer-core (viewer/node_modules).
+find_program(DAMA_NODE node)
+if(DAMA_NODE)
+  set(viewer_fixture ${CMAKE_CURRENT_BINARY_DIR}/viewer_fixture)
+  add_test(NAME viewer.fixture
+           COMMAND bash ${CMAKE_CURRENT_SOURCE_DIR}/viewer/make_fixture.sh $<TARGET_FILE:dama>
+                   ${viewer_fixture})
+  set_tests_properties(viewer.fixture PROPERTIES FIXTURES_SETUP viewer COST 120)
+  add_test(NAME viewer.browser
+           COMMAND ${DAMA_NODE} --test ${CMAKE_CURRENT_SOURCE_DIR}/viewer/viewer.test.mjs)
+  set_tests_properties(viewer.browser PROPERTIES FIXTURES_REQUIRED viewer COST 110
+                       ENVIRONMENT "DAMA_EXECUTABLE=$<TARGET_FILE:dama>;DAMA_VIEWER_FIXTURE=${viewer_fixture}")
+else()
+  message(WARNING "dama: node not found: the viewer's browser test is not run (scripts/setup.sh installs it)")
+endif()

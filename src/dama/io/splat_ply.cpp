@@ -6,6 +6,7 @@
 #include <cmath>
 #include <string>
 
+#include "dama/core/atomic_write.h"
 #include "dama/core/error.h"
 #include "dama/io/ply.h"
 #include "dama/io/tensor_checks.h"
@@ -25,8 +26,7 @@ at::Tensor contiguous_float(const at::Tensor& t) {
 
 }  // namespace
 
-void write_splat_ply(const fs::path& path, const SplatCloud& splats, float thickness) {
-  const std::string source = path.string();
+std::string splat_ply_bytes(const SplatCloud& splats, float thickness, const std::string& source) {
   detail::require_matrix(splats.means, -1, 3, "means", source);
   const std::int64_t n = splats.means.size(0);
   detail::require_matrix(splats.quats, n, 4, "quats", source);
@@ -84,7 +84,11 @@ void write_splat_ply(const fs::path& path, const SplatCloud& splats, float thick
     }
     for (double c : {w, x, y, z}) append_binary(body, static_cast<float>(c));
   }
-  ply.write(path);
+  return ply.header() + body;
+}
+
+void write_splat_ply(const fs::path& path, const SplatCloud& splats, float thickness) {
+  write_file_atomic(path, splat_ply_bytes(splats, thickness, path.string()));
 }
 
 SplatCloud read_splat_ply(const fs::path& path) {

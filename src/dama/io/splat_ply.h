@@ -8,6 +8,7 @@
 #include <ATen/core/Tensor.h>
 
 #include <filesystem>
+#include <string>
 
 namespace dama::io {
 
@@ -24,6 +25,9 @@ struct SplatCloud {
 // Scales must be positive. Atomic.
 void write_splat_ply(const std::filesystem::path& path, const SplatCloud& splats,
                      float thickness = 1e-4f);
+// The same file's bytes, in memory (a server's reply); errors name `source`.
+std::string splat_ply_bytes(const SplatCloud& splats, float thickness = 1e-4f,
+                            const std::string& source = "splats");
 // Reads the layout above (ascii or binary; extra properties such as f_rest_* are ignored).
 // Returns linear scales (N,3), or (N,2) for a file without scale_2, sigmoid opacities,
 // normalised quaternions and colours from f_dc (not clamped).
