@@ -6,7 +6,7 @@ import * as GS from '@mkkellogg/gaussian-splats-3d';
 
 const $ = (id) => document.getElementById(id);
 const page = { avatar: 0, overview: null, state: null, viewer: null, scenes: [], playing: false,
-               loadedVersion: -1 };
+               loadedAvatar: -1 };
 window.damaReady = false;
 
 async function api(path, body) {
@@ -77,8 +77,22 @@ function createViewer(bounds) {
     enableOptionalEffects: true,  // per-scene visibility
     logLevel: GS.LogLevel.None,
   });
+  withoutSplatTree(page.viewer);
   page.viewer.start();
-  window.__viewer = page.viewer;
+  window.damaViewer = page.viewer;  // for scripts and tests
+}
+
+// The library builds an octree of the splats in a worker after every load (for view-frustum
+// culling and picking, which a whole avatar in view does not need); it takes seconds on a CPU
+// and races with the next load. Every splat is sorted instead.
+function withoutSplatTree(viewer) {
+  const skip = (mesh) => { if (mesh) mesh.buildSplatTree = () => Promise.resolve(); };
+  skip(viewer.splatMesh);
+  const create = viewer.createSplatMesh.bind(viewer);
+  viewer.createSplatMesh = () => {
+    create();
+    skip(viewer.splatMesh);
+  };
 }
 
 function resetView() {
@@ -128,33 +142,51 @@ async function untilDrawn() {
   await nextFrame();
 }
 
-// (Re)loads every layer's splats for the state's version, then applies visibility.
+// Loads the layers whose splats changed (a new revision), then applies visibility. The library
+// rebuilds every remaining scene when one is removed (and its splat tree in a worker that a
+// following load races with), so any change reloads all layers; additions alone only add.
+// page.scenes: "name@revision" of each loaded scene, in the library's order.
 async function loadScenes(state) {
   window.damaReady = false;
   const v = page.viewer;
-  if (page.loadedVersion !== state.version || page.loadedAvatar !== page.avatar) {
-    const count = v.getSceneCount();
-    if (count > 0) await v.removeSplatScenes([...Array(count).keys()], false);
-    page.scenes = state.layers.filter((l) => l.gaussians > 0).map((l) => l.name);
-    if (page.scenes.length > 0) {
-      await v.addSplatScenes(page.scenes.map((name) => ({
-        path: `/api/splats?avatar=${page.avatar}&layer=${encodeURIComponent(name)}&v=${state.version}`,
-        format: GS.SceneFormat.Ply,
-        showLoadingUI: false,
-        splatAlphaRemovalThreshold: 1,
-      })), false);
-    }
-    page.loadedVersion = state.version;
-    page.loadedAvatar = page.avatar;
+  const key = (l) => `${l.name}@${l.revision}`;
+  const wanted = state.layers.filter((l) => l.gaussians > 0);
+  const wantedKeys = new Set(wanted.map(key));
+  const stale = page.loadedAvatar !== page.avatar || page.scenes.some((k) => !wantedKeys.has(k));
+  const t0 = performance.now();
+  if (stale && page.scenes.length > 0) {
+    await v.removeSplatScenes([...page.scenes.keys()], false);
+    page.scenes = [];
   }
+  const missing = wanted.filter((l) => !page.scenes.includes(key(l)));
+  if (missing.length > 0) {
+    // Fetched here, so that a failed request is reported (the library's loader hangs on one).
+    const urls = await Promise.all(missing.map(async (l) => {
+      const res = await fetch(
+        `/api/splats?avatar=${page.avatar}&layer=${encodeURIComponent(l.name)}&r=${l.revision}`);
+      if (!res.ok) throw new Error(`layer ${l.name}: ${(await res.json()).error}`);
+      return URL.createObjectURL(await res.blob());
+    }));
+    try {
+      await v.addSplatScenes(urls.map((path) => ({
+        path, format: GS.SceneFormat.Ply, showLoadingUI: false, splatAlphaRemovalThreshold: 1,
+      })), false);
+    } finally {
+      urls.forEach((u) => URL.revokeObjectURL(u));
+    }
+    page.scenes.push(...missing.map(key));
+  }
+  const t1 = performance.now();
+  page.loadedAvatar = page.avatar;
   applyVisibility(state);
   await untilDrawn();
+  window.damaTimes = { load_ms: t1 - t0, draw_ms: performance.now() - t1 };  // the last change
   window.damaReady = true;
 }
 
 function applyVisibility(state) {
-  const visible = new Map(state.layers.map((l) => [l.name, l.visible]));
-  page.scenes.forEach((name, i) => { page.viewer.getSplatScene(i).visible = visible.get(name); });
+  const visible = new Map(state.layers.map((l) => [`${l.name}@${l.revision}`, l.visible]));
+  page.scenes.forEach((k, i) => { page.viewer.getSplatScene(i).visible = visible.get(k); });
   page.viewer.forceRenderNextFrame();
 }
 

@@ -160,10 +160,10 @@ before(async () => {
   browser = await puppeteer.launch({
     executablePath: process.env.DAMA_CHROMIUM || '/usr/bin/chromium',
     args: ['--headless', '--no-sandbox', '--enable-unsafe-swiftshader'],
-    defaultViewport: { width: 760, height: 520 },
+    defaultViewport: { width: 640, height: 440 },
   });
   page = await browser.newPage();
-  page.on('pageerror', (e) => console.log('page error:', e.message));
+  page.on('pageerror', (e) => console.log('page error:', e.stack));
 });
 
 after(async () => {

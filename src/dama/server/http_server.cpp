@@ -163,7 +163,8 @@ void ViewerServer::Impl::routes() {
     reply_error(res, 500, "internal error");
   });
   http.set_logger([](const Request& req, const Response& res) {
-    log_verbose("dama view: ", req.method, " ", req.path, " → ", res.status);
+    log_verbose("dama view: ", req.method, " ", req.target, " → ", res.status,
+                res.status >= 400 ? " " + res.body : "");
   });
 
   ViewerSession& s = session;

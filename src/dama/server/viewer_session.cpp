@@ -41,7 +41,9 @@ struct ViewerSession::Slot {
   Shown shown;
   std::set<std::string> hidden;
   int frame = -1;
-  std::int64_t version = 0;
+  std::int64_t version = 0;                      // bumped by every change of what is shown
+  std::map<std::string, std::int64_t> revision;  // per layer: bumped when its splats change
+  std::int64_t revisions = 0;
   bool busy = false;
   Json history = Json::array();
 };
@@ -141,6 +143,18 @@ Shown compute_shown(const model::BodyRig& rig, const avatar::LayeredAvatar& comp
 
 }  // namespace
 
+// A layer keeps its revision while its splats stay byte-identical, so the page reloads only the
+// layers that an operation changed.
+void ViewerSession::update_revisions(Slot& s, const Shown& next) {
+  std::map<std::string, std::int64_t> revision;
+  for (const auto& [name, bytes] : next.ply) {
+    const auto old = s.shown.ply.find(name);
+    const bool same = old != s.shown.ply.end() && old->second == bytes && s.revision.count(name);
+    revision[name] = same ? s.revision.at(name) : ++s.revisions;
+  }
+  s.revision = std::move(revision);
+}
+
 int parse_avatar_index(const std::string& text, int count) {
   if (text.empty()) return 0;
   if (text.size() > 6 || !std::all_of(text.begin(), text.end(), ::isdigit)) {
@@ -169,7 +183,9 @@ ViewerSession::ViewerSession(const SessionOptions& options)
       s->sequence =
           animate::load_pose_sequence(options.motion, options.sequence, s->composition.body.params);
     }
-    s->shown = compute_shown(*s->rig, s->composition, s->composition.body.params);
+    Shown shown = compute_shown(*s->rig, s->composition, s->composition.body.params);
+    update_revisions(*s, shown);
+    s->shown = std::move(shown);
     slots_.push_back(std::move(s));
   }
   if (!options.data.empty()) {
@@ -241,6 +257,7 @@ Json ViewerSession::layers_locked(const Slot& s) const {
                    {"label_name", label_name(layer.label)},
                    {"gaussians", layer.gaussians.size()},
                    {"mean_color", mean_color(layer)},
+                   {"revision", s.revision.count(layer.name) ? s.revision.at(layer.name) : -1},
                    {"visible", s.hidden.count(layer.name) == 0}});
   }
   return out;
@@ -330,6 +347,7 @@ Json ViewerSession::edit(int avatar, const std::string& operation, Op&& op) {
                 " s, showing it ", std::chrono::duration<double>(t2 - t1).count(), " s");
     std::lock_guard<std::mutex> lock(mutex_);
     s->composition = std::move(work);
+    update_revisions(*s, shown);
     s->shown = std::move(shown);
     s->frame = frame;
     ++s->version;

@@ -44,6 +44,8 @@ struct SessionOptions {
   double gap = 0.002;                          // metres between stacked layers
 };
 
+struct Shown;  // one avatar as drawn: posed composition, PLY bytes, checks (viewer_session.cpp)
+
 class ViewerSession {
  public:
   explicit ViewerSession(const SessionOptions& options);
@@ -54,8 +56,8 @@ class ViewerSession {
   int num_avatars() const;
   // {avatars: [{index, title, path, gaussians, layers}], frames, fps, cameras}
   Json overview() const;
-  // The avatar's layers in stacking order (body outwards): name, label, label_name,
-  // gaussians, visible, splats (URL of its PLY in the shown pose).
+  // The avatar's layers in stacking order (body outwards): name, label, label_name, color
+  // (the label's), mean_color, gaussians, visible, revision (changes when its splats change).
   Json layers(int avatar) const;
   // layers + checks of the shown pose, frame, version, busy, bounds, last operation.
   Json state(int avatar) const;
@@ -88,6 +90,7 @@ class ViewerSession {
 
  private:
   struct Slot;
+  static void update_revisions(Slot& s, const Shown& next);
   Slot& slot(int avatar);
   const Slot& slot(int avatar) const;
   Slot& claim(int avatar, const std::string& operation);  // under the lock; 409 when busy
