@@ -172,7 +172,9 @@ ViewerSession::ViewerSession(const SessionOptions& options)
     auto s = std::make_unique<Slot>();
     s->path = path;
     s->title = fs::absolute(path).lexically_normal().filename().string();
-    if (s->title.empty()) s->title = fs::absolute(path).lexically_normal().parent_path().filename();
+    if (s->title.empty()) {
+      s->title = fs::absolute(path).lexically_normal().parent_path().filename().string();
+    }
     s->composition = avatar::load_avatar(path);
     avatar::BodyReference body = s->composition.body;
     if (!options.body_model.empty()) body.model_path = options.body_model;
