@@ -4,6 +4,7 @@
 //   DAMA_EXECUTABLE=build/apps/dama/dama DAMA_VIEWER_FIXTURE=dir node --test viewer.test.mjs
 import assert from 'node:assert/strict';
 import { spawn } from 'node:child_process';
+import crypto from 'node:crypto';
 import fs from 'node:fs';
 import http from 'node:http';
 import path from 'node:path';
@@ -136,6 +137,17 @@ async function look(layers) {
   return { counts, foreground, width: maxX - minX + 1, area: shot.width * shot.height };
 }
 
+// A digest of every file under `dir`: the inputs must come out of the session untouched.
+function digest(dir) {
+  const hash = crypto.createHash('sha256');
+  for (const entry of fs.readdirSync(dir, { recursive: true }).sort()) {
+    const file = path.join(dir, entry);
+    if (fs.statSync(file).isFile()) hash.update(entry).update(fs.readFileSync(file));
+  }
+  return hash.digest('hex');
+}
+let inputsBefore;
+
 async function layersNow() {
   return json(await request('GET', '/api/layers'));
 }
@@ -143,6 +155,7 @@ async function layersNow() {
 // ---- fixture ------------------------------------------------------------------------------
 
 before(async () => {
+  inputsBefore = [avatar, path.join(fixture, 'long')].map(digest);
   server = spawn(dama, ['view', '--avatar', avatar, '--avatar', path.join(fixture, 'long'), '--motion',
                         path.join(fixture, 'motion.npz'), '--up', 'y', '--data',
                         path.join(fixture, 'data'), '--port', '0', '--iterations', '20',
@@ -174,6 +187,8 @@ after(async () => {
     const code = await exited;
     assert.equal(code, 0, 'dama view stops cleanly on Ctrl-C');
   }
+  assert.deepEqual([avatar, path.join(fixture, 'long')].map(digest), inputsBefore,
+                   'the input avatars are not modified');
 });
 
 // ---- the API ------------------------------------------------------------------------------
@@ -212,6 +227,15 @@ test('the API lists layers and refuses what it must', async () => {
     if (p.startsWith('/api/') && r.status !== 413) assert.ok(json(r).error, `${p}: JSON error`);
   }
   assert.equal((await request('GET', '/api/layers')).status, 200, 'still serving');
+
+  // A second server on the same port is refused, not sharing it.
+  const second = spawn(dama, ['view', '--avatar', avatar, '--port', new URL(base).port],
+                       { stdio: ['ignore', 'ignore', 'pipe'] });
+  let stderr = '';
+  second.stderr.on('data', (d) => { stderr += d; });
+  const code = await new Promise((resolve) => second.on('exit', resolve));
+  assert.equal(code, 2);
+  assert.match(stderr, /cannot listen on 127\.0\.0\.1:\d+/);
 });
 
 test('one operation at a time: a second one gets 409', async () => {

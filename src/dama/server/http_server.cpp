@@ -159,6 +159,11 @@ void ViewerServer::Impl::routes() {
     return httplib::Server::HandlerResponse::Unhandled;
   });
   http.set_payload_max_length(options.max_body_bytes);
+  // cpp-httplib's default also sets SO_REUSEPORT, which lets a second server share the port.
+  http.set_socket_options([](socket_t sock) {
+    int yes = 1;
+    setsockopt(sock, SOL_SOCKET, SO_REUSEADDR, &yes, sizeof yes);
+  });
   http.set_exception_handler([](const Request&, Response& res, std::exception_ptr) {
     reply_error(res, 500, "internal error");
   });
