@@ -72,8 +72,7 @@ Json check_json(const eval::PoseCheck& check) {
           {"detail", eval::to_json(check)}};
 }
 
-Json bounds_json(const at::Tensor& means) {  // means: (N,3)
-  if (means.size(0) == 0) return nullptr;
+Json bounds_json(const at::Tensor& means) {  // means: (N,3), N > 0
   const at::Tensor lo = std::get<0>(means.min(0)).to(at::kDouble).contiguous();
   const at::Tensor hi = std::get<0>(means.max(0)).to(at::kDouble).contiguous();
   const double* l = lo.data_ptr<double>();
@@ -131,13 +130,15 @@ Shown compute_shown(const model::BodyRig& rig, const avatar::LayeredAvatar& comp
     s.checks = own_pose_checks;
   }
   s.surface = posed.surface;
+  std::vector<at::Tensor> means;  // each layer's, for the bounds
   for (int i = 0; i < static_cast<int>(s.avatar.layers.size()); ++i) {
     const auto& layer = s.avatar.layers[i];
     if (layer.gaussians.size() == 0) continue;
-    s.ply[layer.name] = io::splat_ply_bytes(splat_cloud(s.avatar, s.surface, {i}), 1e-4f,
-                                            "layer '" + layer.name + "'");
+    const io::SplatCloud cloud = splat_cloud(s.avatar, s.surface, {i});
+    s.ply[layer.name] = io::splat_ply_bytes(cloud, 1e-4f, "layer '" + layer.name + "'");
+    means.push_back(cloud.means);
   }
-  s.bounds = bounds_json(avatar::avatar_splats(s.avatar, s.surface).geometry.means);
+  s.bounds = means.empty() ? Json() : bounds_json(at::cat(means));
   return s;
 }
 
