@@ -1,13 +1,22 @@
-// PLY (meshes, generic access, splats) and OBJ: round trips, hand-built inputs, bad input.
+// PLY (meshes, generic access, splats), OBJ and multi-part GLB: round trips, hand-built inputs,
+// bad input.
 #include <ATen/ATen.h>
+#include <assimp/postprocess.h>
+#include <assimp/scene.h>
 #include <gtest/gtest.h>
 
 #include <algorithm>
+#include <assimp/Importer.hpp>
 #include <cmath>
 #include <cstring>
+#include <map>
 
 #include "dama/core/atomic_write.h"
 #include "dama/core/error.h"
+#include "dama/core/json.h"
+#include "dama/io/gltf.h"
+#include "dama/io/image.h"
+#include "dama/io/mesh_import.h"
 #include "dama/io/mesh_io.h"
 #include "dama/io/ply.h"
 #include "dama/io/splat_ply.h"
@@ -101,6 +110,48 @@ int files_in(const fs::path& dir) {
   int n = 0;
   for ([[maybe_unused]] const auto& e : fs::directory_iterator(dir)) ++n;
   return n;
+}
+
+// An axis-aligned box (8 vertices, 12 outward triangles) with one colour per corner.
+io::GlbPart colored_box() {
+  io::GlbPart p;
+  p.name = "Box";
+  p.material = "BoxMaterial";
+  p.vertices = at::tensor({0.f, 0.f, 0.f, 1.f, 0.f, 0.f, 1.f, 1.f, 0.f, 0.f, 1.f, 0.f,
+                           0.f, 0.f, 2.f, 1.f, 0.f, 2.f, 1.f, 1.f, 2.f, 0.f, 1.f, 2.f})
+                   .view({8, 3});
+  p.faces = at::tensor({0, 2, 1, 0, 3, 2, 4, 5, 6, 4, 6, 7, 0, 1, 5, 0, 5, 4,
+                        2, 3, 7, 2, 7, 6, 1, 2, 6, 1, 6, 5, 0, 4, 7, 0, 7, 3},
+                       at::kLong)
+                .view({12, 3});
+  p.colors = p.vertices / 2;
+  p.base_color = {0.5f, 0.25f, 1.f, 1.f};
+  return p;
+}
+
+// The 4x4 checker: white where row + column is even, red elsewhere. (H,W,3)
+at::Tensor checker() {
+  at::Tensor t = at::ones({4, 4, 3});
+  for (int r = 0; r < 4; ++r) {
+    for (int c = 0; c < 4; ++c) {
+      if ((r + c) % 2) t[r][c].copy_(at::tensor({1.f, 0.f, 0.f}));
+    }
+  }
+  return t;
+}
+
+// A unit quad beside the box, textured with the checker; glTF UVs put (0,0) at the image's
+// top-left, so the quad's top-left corner (0,1,0) gets (0,0).
+io::GlbPart textured_quad() {
+  io::GlbPart p;
+  p.name = "Quad";
+  p.material = "QuadMaterial";
+  p.vertices =
+      at::tensor({2.f, 0.f, 0.f, 3.f, 0.f, 0.f, 3.f, 1.f, 0.f, 2.f, 1.f, 0.f}).view({4, 3});
+  p.faces = at::tensor({0, 1, 2, 0, 2, 3}, at::kLong).view({2, 3});
+  p.uvs = at::tensor({0.f, 1.f, 1.f, 1.f, 1.f, 0.f, 0.f, 0.f}).view({4, 2});
+  p.texture = checker();
+  return p;
 }
 
 }  // namespace
@@ -408,4 +459,171 @@ TEST(SplatPly, ErrorsNameFile) {
   const std::string bytes = read_file(dir / "ok.ply");
   test::write_bytes(dir / "cut.ply", bytes.substr(0, bytes.size() - 10));
   EXPECT_DAMA_ERROR(io::read_splat_ply(dir / "cut.ply"), "cut.ply");
+}
+
+// ---- multi-part GLB --------------------------------------------------------------------------
+
+TEST(PartsGlb, RoundTripsThroughAssimp) {
+  test::TempDir dir;
+  const auto path = dir / "parts.glb";
+  io::write_parts_glb(path, {colored_box(), textured_quad()});
+
+  const io::ImportedScene imported = io::import_scene(path);
+  ASSERT_EQ(imported.meshes.size(), 2u);
+  EXPECT_EQ(imported.num_materials, 3);  // assimp's glTF importer appends a default material
+  EXPECT_EQ(imported.meshes[0].name, "Box");
+  EXPECT_EQ(imported.meshes[1].name, "Quad");
+  EXPECT_EQ(imported.meshes[0].num_vertices, 8);
+  EXPECT_EQ(imported.meshes[0].num_faces, 12);
+  EXPECT_EQ(imported.meshes[1].num_vertices, 4);
+  EXPECT_EQ(imported.meshes[1].num_faces, 2);
+  EXPECT_TRUE(imported.meshes[0].has_colors);
+  EXPECT_FALSE(imported.meshes[1].has_colors);
+  EXPECT_TRUE(imported.meshes[0].has_normals && imported.meshes[1].has_normals);
+  EXPECT_TRUE(at::allclose(imported.meshes[0].vertices, colored_box().vertices, 0, 0));
+  EXPECT_TRUE(at::allclose(imported.meshes[1].vertices, textured_quad().vertices, 0, 0));
+
+  Assimp::Importer importer;
+  const aiScene* scene = importer.ReadFile(path.string(), aiProcess_Triangulate);
+  ASSERT_NE(scene, nullptr) << importer.GetErrorString();
+  ASSERT_EQ(scene->mNumMeshes, 2u);
+  std::map<std::string, const aiMesh*> meshes;
+  for (unsigned i = 0; i < scene->mNumMeshes; ++i)
+    meshes[scene->mMeshes[i]->mName.C_Str()] = scene->mMeshes[i];
+  ASSERT_TRUE(meshes.count("Box") && meshes.count("Quad"));
+  for (const char* name : {"Box", "Quad"}) {
+    const aiNode* node = scene->mRootNode->FindNode(name);
+    ASSERT_NE(node, nullptr) << name;
+    ASSERT_EQ(node->mNumMeshes, 1u) << name;
+    EXPECT_STREQ(scene->mMeshes[node->mMeshes[0]]->mName.C_Str(), name);
+  }
+  const aiMaterial* box = scene->mMaterials[meshes["Box"]->mMaterialIndex];
+  const aiMaterial* quad = scene->mMaterials[meshes["Quad"]->mMaterialIndex];
+  EXPECT_STREQ(box->GetName().C_Str(), "BoxMaterial");
+  EXPECT_STREQ(quad->GetName().C_Str(), "QuadMaterial");
+  aiColor4D factor;
+  ASSERT_EQ(box->Get(AI_MATKEY_BASE_COLOR, factor), AI_SUCCESS);
+  EXPECT_FLOAT_EQ(factor.r, 0.5f);
+  EXPECT_FLOAT_EQ(factor.g, 0.25f);
+  EXPECT_EQ(box->GetTextureCount(aiTextureType_DIFFUSE), 0u);
+
+  // The texture is embedded, and decodes to the checker.
+  ASSERT_EQ(scene->mNumTextures, 1u);
+  aiString texture_path;
+  ASSERT_EQ(quad->GetTexture(aiTextureType_DIFFUSE, 0, &texture_path), AI_SUCCESS);
+  const aiTexture* texture = scene->GetEmbeddedTexture(texture_path.C_Str());
+  ASSERT_NE(texture, nullptr) << texture_path.C_Str();
+  EXPECT_EQ(texture->mHeight, 0u);  // compressed: mWidth bytes of the file
+  EXPECT_TRUE(texture->CheckFormat("png")) << texture->achFormatHint;
+  write_file_atomic(dir / "texture.png",
+                    std::string(reinterpret_cast<const char*>(texture->pcData), texture->mWidth));
+  EXPECT_TRUE(io::read_image(dir / "texture.png").equal(checker()));
+
+  // assimp's glTF importer flips V into its lower-left origin: it reads (u, 1 − v).
+  const aiMesh* q = meshes["Quad"];
+  ASSERT_TRUE(q->HasTextureCoords(0));
+  EXPECT_EQ(q->mNumUVComponents[0], 2u);
+  const at::Tensor uvs = textured_quad().uvs;
+  for (unsigned i = 0; i < q->mNumVertices; ++i) {
+    EXPECT_EQ(q->mTextureCoords[0][i].x, uvs[i][0].item<float>()) << i;
+    EXPECT_EQ(q->mTextureCoords[0][i].y, 1 - uvs[i][1].item<float>()) << i;
+  }
+}
+
+TEST(PartsGlb, LayoutFollowsTheSpec) {
+  test::TempDir dir;
+  io::write_parts_glb(dir / "parts.glb", {colored_box(), textured_quad()});
+  const std::string bytes = read_file(dir / "parts.glb");
+  auto u32 = [&](std::size_t at) {
+    std::uint32_t v;
+    std::memcpy(&v, bytes.data() + at, 4);
+    return v;
+  };
+  ASSERT_GE(bytes.size(), 28u);
+  EXPECT_EQ(bytes.substr(0, 4), "glTF");
+  EXPECT_EQ(u32(8), bytes.size());
+  const std::uint32_t json_length = u32(12);
+  EXPECT_EQ(bytes.substr(16, 4), "JSON");
+  const std::size_t bin_at = 20 + json_length;
+  EXPECT_EQ(bytes.substr(bin_at + 4, 4), std::string("BIN\0", 4));
+  EXPECT_EQ(bin_at + 8 + u32(bin_at), bytes.size());
+
+  const Json j = Json::parse(bytes.substr(20, json_length));
+  EXPECT_EQ(j["scenes"][0]["nodes"], Json::array({0, 1}));
+  EXPECT_EQ(j["nodes"][1]["name"], "Quad");
+  EXPECT_FALSE(j.contains("skins"));
+  for (const auto& view : j["bufferViews"]) EXPECT_EQ(view["byteOffset"].get<int>() % 4, 0);
+  const Json& box = j["meshes"][0]["primitives"][0];
+  EXPECT_EQ(box["mode"], 4);
+  EXPECT_TRUE(box["attributes"].contains("COLOR_0"));
+  EXPECT_FALSE(box["attributes"].contains("TEXCOORD_0"));
+  const Json& position = j["accessors"][box["attributes"]["POSITION"].get<int>()];
+  EXPECT_EQ(position["min"], Json::array({0.0, 0.0, 0.0}));
+  EXPECT_EQ(position["max"], Json::array({1.0, 1.0, 2.0}));
+  EXPECT_EQ(j["accessors"][box["indices"].get<int>()]["componentType"], 5125);
+  const Json& quad = j["meshes"][1]["primitives"][0];
+  EXPECT_EQ(j["accessors"][quad["attributes"]["TEXCOORD_0"].get<int>()]["type"], "VEC2");
+
+  // Area-weighted vertex normals: the quad faces +z.
+  const Json& normal = j["accessors"][quad["attributes"]["NORMAL"].get<int>()];
+  const std::size_t normal_at =
+      bin_at + 8 +
+      j["bufferViews"][normal["bufferView"].get<int>()]["byteOffset"].get<std::size_t>();
+  for (int v = 0; v < 4; ++v) {
+    float n[3];
+    std::memcpy(n, bytes.data() + normal_at + 12 * v, 12);
+    EXPECT_EQ(n[0], 0.f);
+    EXPECT_EQ(n[1], 0.f);
+    EXPECT_EQ(n[2], 1.f);
+  }
+
+  const Json& material = j["materials"][1];
+  EXPECT_EQ(material["name"], "QuadMaterial");
+  EXPECT_EQ(material["doubleSided"], true);
+  EXPECT_EQ(material["pbrMetallicRoughness"]["metallicFactor"], 0.0);
+  EXPECT_EQ(material["pbrMetallicRoughness"]["roughnessFactor"], 1.0);
+  EXPECT_FALSE(j["materials"][0]["pbrMetallicRoughness"].contains("baseColorTexture"));
+  const int texture = material["pbrMetallicRoughness"]["baseColorTexture"]["index"];
+  const Json& image = j["images"][j["textures"][texture]["source"].get<int>()];
+  EXPECT_EQ(image["mimeType"], "image/png");
+  const Json& view = j["bufferViews"][image["bufferView"].get<int>()];
+  EXPECT_FALSE(view.contains("target"));
+  EXPECT_EQ(bytes.substr(bin_at + 8 + view["byteOffset"].get<std::size_t>(),
+                         view["byteLength"].get<std::size_t>()),
+            io::encode_png(checker()));
+  EXPECT_EQ(j["samplers"][j["textures"][texture]["sampler"].get<int>()]["magFilter"], 9729);
+}
+
+TEST(PartsGlb, BadInputIsNamedAndWritesNothing) {
+  test::TempDir dir;
+  const auto path = dir / "bad.glb";
+  io::GlbPart box = colored_box();
+  box.faces[3][1] = 8;
+  EXPECT_DAMA_ERROR(io::write_parts_glb(path, {textured_quad(), box}), "faces");
+  EXPECT_DAMA_ERROR(io::write_parts_glb(path, {textured_quad(), box}), "part 1 (Box)");
+  EXPECT_DAMA_ERROR(io::write_parts_glb(path, {textured_quad(), box}), "bad.glb");
+  EXPECT_DAMA_ERROR(io::write_parts_glb(path, {}), "parts");
+  box = colored_box();
+  box.vertices[2][0] = std::nan("");
+  EXPECT_DAMA_ERROR(io::write_parts_glb(path, {box}), "vertices");
+  box = colored_box();
+  box.colors = at::zeros({7, 3});
+  EXPECT_DAMA_ERROR(io::write_parts_glb(path, {box}), "colors");
+  box = colored_box();
+  box.base_color[3] = 2;
+  EXPECT_DAMA_ERROR(io::write_parts_glb(path, {box}), "base_color");
+  io::GlbPart quad = textured_quad();
+  quad.uvs = at::Tensor();
+  EXPECT_DAMA_ERROR(io::write_parts_glb(path, {quad}), "needs uvs");
+  quad = textured_quad();
+  quad.uvs = at::zeros({4, 3});
+  EXPECT_DAMA_ERROR(io::write_parts_glb(path, {quad}), "uvs");
+  quad = textured_quad();
+  quad.texture = at::ones({4, 4, 4});
+  EXPECT_DAMA_ERROR(io::write_parts_glb(path, {quad}), "texture");
+  quad = textured_quad();
+  quad.faces = at::zeros({0, 3}, at::kLong);
+  EXPECT_DAMA_ERROR(io::write_parts_glb(path, {quad}), "faces");
+  EXPECT_FALSE(fs::exists(path));
+  EXPECT_EQ(files_in(dir.path()), 0);
 }

@@ -176,6 +176,12 @@ TEST(MeshRenderer, TextureIsSampledBilinearly) {
     const double expected = std::clamp((u - 0.25) / 0.5, 0.0, 1.0);
     EXPECT_NEAR(out.rgb[32][c][1].item<float>(), expected, 1e-4) << c;
   }
+  // Vertex colours multiply the texture (glTF's base colour × COLOR_0).
+  m.vertex_colors = torch::tensor({0.5f, 1.f, 0.25f}).repeat({4, 1});
+  const auto tinted = render::render_mesh(m, cam);
+  EXPECT_NEAR(tinted.rgb[32][44][0].item<float>(), 0.5f * out.rgb[32][44][0].item<float>(), 1e-5);
+  EXPECT_NEAR(tinted.rgb[32][44][1].item<float>(), out.rgb[32][44][1].item<float>(), 1e-5);
+  EXPECT_NEAR(tinted.rgb[32][44][2].item<float>(), 0.25f * out.rgb[32][44][2].item<float>(), 1e-5);
 }
 
 TEST(MeshRenderer, SupersamplingGivesFractionalEdgeCoverage) {

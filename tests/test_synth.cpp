@@ -18,6 +18,7 @@
 #include "dama/geometry/rotation.h"
 #include "dama/io/dataset.h"
 #include "dama/io/image.h"
+#include "dama/io/mesh_import.h"
 #include "dama/io/mesh_io.h"
 #include "dama/synth/garments.h"
 #include "dama/synth/scene.h"
@@ -425,4 +426,39 @@ TEST(SynthDataset, SameSeedGivesByteIdenticalFiles) {
   }
   EXPECT_GT(files, 20);
   EXPECT_NE(read_bytes(a / "images/train_000.png"), read_bytes(c / "images/train_000.png"));
+}
+
+TEST(SynthDataset, ExportGlbHoldsTheRenderedBodyAndGarmentsAsNamedMeshes) {
+  test::TempDir dir("synth_glb");
+  SynthOptions o = tiny_options(2);
+  o.export_glb = true;
+  const SynthReport r = synthesize(o, dir.path());
+  ASSERT_TRUE(fs::exists(dir / "subject.glb"));
+  const io::ImportedScene scene = io::import_scene(dir / "subject.glb");
+  const SubjectSpec subject = make_subject(2, 0);
+  ASSERT_EQ(scene.meshes.size(), 1 + subject.garments.size());
+  // assimp's glTF importer appends a default material.
+  EXPECT_EQ(scene.num_materials, static_cast<int64_t>(scene.meshes.size()) + 1);
+  const std::map<GarmentKind, std::string> names = {
+      {GarmentKind::kTShirt, "TShirt"},     {GarmentKind::kLongSleeve, "LongSleeveShirt"},
+      {GarmentKind::kTrousers, "Trousers"}, {GarmentKind::kShorts, "Shorts"},
+      {GarmentKind::kJacket, "Jacket"},     {GarmentKind::kShoes, "Shoes"},
+      {GarmentKind::kHair, "Hair"}};
+  EXPECT_EQ(scene.meshes[0].name, "Body");
+  EXPECT_EQ(scene.meshes[0].num_faces, r.body_faces);
+  int64_t faces = 0;
+  for (std::size_t i = 0; i < scene.meshes.size(); ++i) {
+    const io::ImportedMesh& m = scene.meshes[i];
+    if (i > 0) {
+      EXPECT_EQ(m.name, names.at(subject.garments[i - 1].kind));
+    }
+    EXPECT_TRUE(m.has_colors) << m.name;
+    EXPECT_GT(m.num_faces, 0) << m.name;
+    faces += m.num_faces;
+  }
+  EXPECT_EQ(faces, r.body_faces + r.garment_faces);
+  // Metres, y up: the body stands about 1.5–2 m tall.
+  const at::Tensor y = scene.meshes[0].vertices.select(1, 1);
+  EXPECT_GT((y.max() - y.min()).item<double>(), 1.3);
+  EXPECT_LT((y.max() - y.min()).item<double>(), 2.2);
 }

@@ -69,6 +69,9 @@ void setup(CLI::App& app) {
   app.add_option("--samples", s.samples, "points per ground-truth sample cloud (default 100000)");
   app.add_option("--body-faces", s.body_faces, "built-in body template faces (default 30000)");
   app.add_flag("--overwrite", s.overwrite, "replace an existing --out folder");
+  app.add_flag("--export-glb", s.export_glb,
+               "also write <out>/subject.glb: the body (\"Body\") and each garment (\"TShirt\", "
+               "\"Trousers\", ...) as named, vertex-coloured meshes (metres, y up)");
   app.callback([o] { run(*o); });
 }
 

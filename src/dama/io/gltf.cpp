@@ -11,6 +11,7 @@
 #include "dama/core/json.h"
 #include "dama/geometry/rotation.h"
 #include "dama/geometry/trimesh.h"
+#include "dama/io/image.h"
 #include "dama/io/tensor_checks.h"
 
 namespace fs = std::filesystem;
@@ -86,14 +87,35 @@ void require_no_duplicate_joints(const at::Tensor& joints, const at::Tensor& wei
   }
 }
 
+// A triangle mesh on the CPU in the file's types, validated.
+struct Geometry {
+  at::Tensor vertices;  // (V,3) float32, finite, V in 1..2³²−1
+  at::Tensor faces;     // (F,3) int64 in 0..V−1, F ≥ 1
+};
+
+// `what` prefixes every message ("" for the skinned mesh, "part K (name): " for a part).
+Geometry checked_geometry(const at::Tensor& vertices, const at::Tensor& faces,
+                          const std::string& source, const std::string& what) {
+  detail::require_matrix(vertices, -1, 3, what + "vertices", source);
+  const std::int64_t v = vertices.size(0);
+  require(v > 0, source, what + "the mesh has no vertices");
+  require(v <= std::numeric_limits<std::uint32_t>::max(), source, what + "too many vertices");
+  detail::require_matrix(faces, -1, 3, what + "faces", source);
+  require(faces.size(0) > 0, source, what + "the mesh has no faces");
+  Geometry g;
+  g.vertices = vertices.to(at::kCPU, at::kFloat).contiguous();
+  require(at::isfinite(g.vertices).all().item<bool>(), source,
+          what + "vertices are not all finite");
+  g.faces = faces.to(at::kCPU, at::kLong).contiguous();
+  require(g.faces.min().item<std::int64_t>() >= 0 && g.faces.max().item<std::int64_t>() < v, source,
+          what + "faces reference vertices outside 0.." + std::to_string(v - 1));
+  return g;
+}
+
 Arrays checked(const SkinnedMesh& m, const std::string& source) {
-  detail::require_matrix(m.vertices, -1, 3, "vertices", source);
-  const std::int64_t v = m.vertices.size(0);
+  const Geometry g = checked_geometry(m.vertices, m.faces, source, "");
+  const std::int64_t v = g.vertices.size(0);
   const std::int64_t nj = static_cast<std::int64_t>(m.parents.size());
-  require(v > 0, source, "the mesh has no vertices");
-  require(v <= std::numeric_limits<std::uint32_t>::max(), source, "too many vertices");
-  detail::require_matrix(m.faces, -1, 3, "faces", source);
-  require(m.faces.size(0) > 0, source, "the mesh has no faces");
   detail::require_matrix(m.joints, v, 4, "joints", source);
   detail::require_matrix(m.weights, v, 4, "weights", source);
   require(nj > 0 && nj <= std::numeric_limits<std::uint16_t>::max(), source,
@@ -110,11 +132,8 @@ Arrays checked(const SkinnedMesh& m, const std::string& source) {
           source, "bind_transforms must be (" + std::to_string(nj) + ",4,4)");
 
   Arrays a;
-  a.vertices = m.vertices.to(at::kCPU, at::kFloat).contiguous();
-  require(at::isfinite(a.vertices).all().item<bool>(), source, "vertices are not all finite");
-  a.faces = m.faces.to(at::kCPU, at::kLong).contiguous();
-  require(a.faces.min().item<std::int64_t>() >= 0 && a.faces.max().item<std::int64_t>() < v, source,
-          "faces reference vertices outside 0.." + std::to_string(v - 1));
+  a.vertices = g.vertices;
+  a.faces = g.faces;
   if (m.normals.defined()) detail::require_matrix(m.normals, v, 3, "normals", source);
   a.normals = unit_normals(m.normals.defined() ? m.normals.to(at::kCPU)
                                                : geometry::vertex_normals(a.vertices, a.faces));
@@ -251,6 +270,84 @@ std::string glb_bytes(const Json& json, std::string bin) {
   return out;
 }
 
+// POSITION (with bounds), NORMAL and, when `colors` is defined, COLOR_0; all (V,3) float32.
+Json surface_attributes(Buffers& b, const at::Tensor& vertices, const at::Tensor& normals,
+                        const at::Tensor& colors) {
+  Json attributes = {{"POSITION", add_floats(b, vertices, "VEC3", kArrayBuffer, true)},
+                     {"NORMAL", add_floats(b, normals, "VEC3", kArrayBuffer)}};
+  if (colors.defined()) attributes["COLOR_0"] = add_floats(b, colors, "VEC3", kArrayBuffer);
+  return attributes;
+}
+
+Json triangle_mesh(const std::string& name, const Json& attributes, int indices, int material) {
+  return {
+      {"name", name},
+      {"primitives",
+       {{{"attributes", attributes}, {"indices", indices}, {"material", material}, {"mode", 4}}}}};
+}
+
+Json plain_material(const std::string& name, const std::array<float, 4>& base_color,
+                    double roughness) {
+  Json factor = Json::array();
+  for (const float c : base_color) factor.push_back(static_cast<double>(c));
+  return {{"name", name},
+          {"doubleSided", true},
+          {"pbrMetallicRoughness",
+           {{"baseColorFactor", factor}, {"metallicFactor", 0.0}, {"roughnessFactor", roughness}}}};
+}
+
+// Completes `json` with the buffer description and writes the GLB atomically.
+void write_document(const fs::path& path, Json json, const Buffers& b) {
+  json["asset"] = {{"version", "2.0"}, {"generator", "dama"}};
+  json["accessors"] = b.accessors;
+  json["bufferViews"] = b.views;
+  json["buffers"] = {{{"byteLength", b.bin.size()}}};
+  write_file_atomic(path, glb_bytes(json, b.bin));
+}
+
+// One part's arrays on the CPU in the file's types, validated.
+struct PartArrays {
+  Geometry geometry;
+  at::Tensor normals;  // (V,3) float32 unit
+  at::Tensor colors;   // (V,3) float32 in [0,1], or undefined
+  at::Tensor uvs;      // (V,2) float32, or undefined
+  std::string png;     // the encoded texture, or empty
+};
+
+PartArrays checked_part(const GlbPart& p, const std::string& source, const std::string& what) {
+  PartArrays a;
+  a.geometry = checked_geometry(p.vertices, p.faces, source, what);
+  const at::Tensor& vertices = a.geometry.vertices;
+  const std::int64_t v = vertices.size(0);
+  a.normals = unit_normals(geometry::vertex_normals(vertices, a.geometry.faces));
+  if (p.colors.defined()) {
+    detail::require_matrix(p.colors, v, 3, what + "colors", source);
+    const at::Tensor c = p.colors.to(at::kCPU, at::kFloat);
+    require(at::isfinite(c).all().item<bool>(), source, what + "colors are not all finite");
+    a.colors = c.clamp(0, 1).contiguous();
+  }
+  if (p.uvs.defined()) {
+    detail::require_matrix(p.uvs, v, 2, what + "uvs", source);
+    a.uvs = p.uvs.to(at::kCPU, at::kFloat).contiguous();
+    require(at::isfinite(a.uvs).all().item<bool>(), source, what + "uvs are not all finite");
+  }
+  if (p.texture.defined()) {
+    const at::Tensor& t = p.texture;
+    require(t.dim() == 3 && t.size(0) > 0 && t.size(1) > 0 && t.size(2) == 3, source,
+            what + "texture must be (H,W,3), got " + detail::sizes_text(t.sizes()));
+    require(at::isFloatingType(t.scalar_type()), source,
+            what + "texture must be float in [0,1], got " + at::toString(t.scalar_type()));
+    require(at::isfinite(t).all().item<bool>(), source, what + "texture is not all finite");
+    require(a.uvs.defined(), source, what + "texture needs uvs");
+    a.png = encode_png(t);
+  }
+  for (const float c : p.base_color) {
+    require(std::isfinite(c) && c >= 0 && c <= 1, source,
+            what + "base_color components must be in [0,1]");
+  }
+  return a;
+}
+
 }  // namespace
 
 SkinWeights limit_skin_weights(const at::Tensor& weights, int k) {
@@ -278,9 +375,7 @@ void write_glb(const fs::path& path, const SkinnedMesh& mesh) {
   const std::int64_t nj = a.bind.size(0);
 
   Buffers b;
-  Json attributes = {{"POSITION", add_floats(b, a.vertices, "VEC3", kArrayBuffer, true)},
-                     {"NORMAL", add_floats(b, a.normals, "VEC3", kArrayBuffer)}};
-  if (a.colors.defined()) attributes["COLOR_0"] = add_floats(b, a.colors, "VEC3", kArrayBuffer);
+  Json attributes = surface_attributes(b, a.vertices, a.normals, a.colors);
   attributes["JOINTS_0"] = add_joints(b, a.joints);
   attributes["WEIGHTS_0"] = add_floats(b, a.weights, "VEC4", kArrayBuffer);
   const int indices = add_indices(b, a.faces);
@@ -299,27 +394,57 @@ void write_glb(const fs::path& path, const SkinnedMesh& mesh) {
   Json skin = {{"name", "skeleton"}, {"inverseBindMatrices", inverse_binds}, {"joints", joint_ids}};
   if (roots.size() == 1) skin["skeleton"] = roots[0];
 
-  Json json = {
-      {"asset", {{"version", "2.0"}, {"generator", "dama"}}},
-      {"scene", 0},
-      {"scenes", {{{"nodes", scene_nodes}}}},
-      {"nodes", nodes},
-      {"meshes",
-       {{{"name", mesh.name},
-         {"primitives",
-          {{{"attributes", attributes}, {"indices", indices}, {"material", 0}, {"mode", 4}}}}}}},
-      {"materials",
-       {{{"name", mesh.name},
-         {"doubleSided", true},
-         {"pbrMetallicRoughness",
-          {{"baseColorFactor", {1.0, 1.0, 1.0, 1.0}},
-           {"metallicFactor", 0.0},
-           {"roughnessFactor", 0.9}}}}}},
-      {"skins", {skin}},
-      {"accessors", b.accessors},
-      {"bufferViews", b.views},
-      {"buffers", {{{"byteLength", b.bin.size()}}}}};
-  write_file_atomic(path, glb_bytes(json, b.bin));
+  const Json json = {{"scene", 0},
+                     {"scenes", {{{"nodes", scene_nodes}}}},
+                     {"nodes", nodes},
+                     {"meshes", {triangle_mesh(mesh.name, attributes, indices, 0)}},
+                     {"materials", {plain_material(mesh.name, {1, 1, 1, 1}, 0.9)}},
+                     {"skins", {skin}}};
+  write_document(path, json, b);
+}
+
+void write_parts_glb(const fs::path& path, const std::vector<GlbPart>& parts) {
+  const std::string source = path.string();
+  require(!parts.empty(), source, "parts: there are no parts to write");
+  std::vector<PartArrays> arrays;
+  for (std::size_t i = 0; i < parts.size(); ++i) {
+    arrays.push_back(
+        checked_part(parts[i], source, "part " + std::to_string(i) + " (" + parts[i].name + "): "));
+  }
+
+  Buffers b;
+  Json scene_nodes = Json::array(), nodes = Json::array(), meshes = Json::array(),
+       materials = Json::array(), images = Json::array(), textures = Json::array();
+  for (std::size_t i = 0; i < parts.size(); ++i) {
+    const GlbPart& p = parts[i];
+    const PartArrays& a = arrays[i];
+    Json attributes = surface_attributes(b, a.geometry.vertices, a.normals, a.colors);
+    if (a.uvs.defined()) attributes["TEXCOORD_0"] = add_floats(b, a.uvs, "VEC2", kArrayBuffer);
+    const int indices = add_indices(b, a.geometry.faces);
+    Json material = plain_material(p.material, p.base_color, 1.0);
+    if (!a.png.empty()) {
+      images.push_back({{"bufferView", b.add_view(a.png, kNoTarget)}, {"mimeType", "image/png"}});
+      textures.push_back({{"sampler", 0}, {"source", images.size() - 1}});
+      material["pbrMetallicRoughness"]["baseColorTexture"] = {{"index", textures.size() - 1}};
+    }
+    const int index = static_cast<int>(i);
+    scene_nodes.push_back(index);
+    nodes.push_back({{"name", p.name}, {"mesh", index}});
+    meshes.push_back(triangle_mesh(p.name, attributes, indices, index));
+    materials.push_back(material);
+  }
+  Json json = {{"scene", 0},
+               {"scenes", {{{"nodes", scene_nodes}}}},
+               {"nodes", nodes},
+               {"meshes", meshes},
+               {"materials", materials}};
+  if (!images.empty()) {
+    constexpr int kLinear = 9729;
+    json["images"] = images;
+    json["textures"] = textures;
+    json["samplers"] = {{{"magFilter", kLinear}, {"minFilter", kLinear}}};
+  }
+  write_document(path, json, b);
 }
 
 }  // namespace dama::io

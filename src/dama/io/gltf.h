@@ -8,8 +8,12 @@
 // whose inverse bind matrices undo the bind pose, so the mesh appears as given until the joints
 // move. Little-endian GLB layout: 12-byte header, JSON chunk padded with spaces, BIN chunk
 // padded with zeros, every buffer view 4-byte aligned.
+//
+// write_parts_glb writes a static scene of several named meshes instead (no skin): one node,
+// mesh, triangle primitive and material per part, textures embedded as PNG in the BIN chunk.
 #include <ATen/core/Tensor.h>
 
+#include <array>
 #include <cstdint>
 #include <filesystem>
 #include <string>
@@ -41,5 +45,22 @@ SkinWeights limit_skin_weights(const at::Tensor& weights, int k = 4);
 
 // Validates the mesh (throws dama::Error(path, ...) naming the field) and writes it atomically.
 void write_glb(const std::filesystem::path& path, const SkinnedMesh& mesh);
+
+// One static mesh of a multi-part scene.
+struct GlbPart {
+  std::string name;      // node and mesh name
+  std::string material;  // material name
+  at::Tensor vertices;   // (V,3) float32
+  at::Tensor faces;      // (F,3) int64
+  at::Tensor colors;     // (V,3) float32 in [0,1] (clamped), or undefined (no COLOR_0)
+  at::Tensor uvs;        // (V,2) float32, or undefined (no TEXCOORD_0); (0,0): image top-left
+  at::Tensor texture;    // (H,W,3) float32 in [0,1], or undefined: baseColorTexture (needs uvs)
+  std::array<float, 4> base_color{1, 1, 1, 1};  // baseColorFactor, RGBA in [0,1]
+};
+
+// One scene with one root node per part, in order; normals are the area-weighted vertex
+// normals of the faces; materials are double-sided, metallic 0, roughness 1. Validates every
+// part (throws dama::Error(path, "part K (name): <field> ...")) and writes atomically.
+void write_parts_glb(const std::filesystem::path& path, const std::vector<GlbPart>& parts);
 
 }  // namespace dama::io

@@ -39,9 +39,9 @@ std::string failure(const char* what) {
   return std::string(what) + ": " + (reason ? reason : "unknown reason");
 }
 
-int checked_size(const std::string& bytes, const fs::path& path) {
-  require(!bytes.empty(), path.string(), "empty file");
-  require(bytes.size() < static_cast<std::size_t>(INT32_MAX), path.string(), "file too large");
+int checked_size(const std::string& bytes, const std::string& source) {
+  require(!bytes.empty(), source, "empty file");
+  require(bytes.size() < static_cast<std::size_t>(INT32_MAX), source, "file too large");
   return static_cast<int>(bytes.size());
 }
 
@@ -73,7 +73,7 @@ void append_bytes(void* context, void* data, int size) {
   static_cast<std::string*>(context)->append(static_cast<const char*>(data), size);
 }
 
-void write_encoded(const fs::path& path, const at::Tensor& bytes, bool jpeg, int quality) {
+std::string encode(const at::Tensor& bytes, bool jpeg, int quality, const std::string& source) {
   const int h = static_cast<int>(bytes.size(0));
   const int w = static_cast<int>(bytes.size(1));
   const int c = static_cast<int>(bytes.size(2));
@@ -82,20 +82,23 @@ void write_encoded(const fs::path& path, const at::Tensor& bytes, bool jpeg, int
                                                bytes.data_ptr<std::uint8_t>(), quality)
                       : stbi_write_png_to_func(append_bytes, &encoded, w, h, c,
                                                bytes.data_ptr<std::uint8_t>(), w * c);
-  require(ok != 0, path.string(), jpeg ? "JPEG encoding failed" : "PNG encoding failed");
-  write_file_atomic(path, encoded);
+  require(ok != 0, source, jpeg ? "JPEG encoding failed" : "PNG encoding failed");
+  return encoded;
+}
+
+void write_encoded(const fs::path& path, const at::Tensor& bytes, bool jpeg, int quality) {
+  write_file_atomic(path, encode(bytes, jpeg, quality, path.string()));
 }
 
 }  // namespace
 
-at::Tensor read_image(const fs::path& path) {
-  const std::string bytes = read_file(path);
-  const int len = checked_size(bytes, path);
+at::Tensor decode_image(const std::string& bytes, const std::string& source) {
+  const int len = checked_size(bytes, source);
   const auto* data = reinterpret_cast<const stbi_uc*>(bytes.data());
   int w = 0, h = 0, c = 0;
   if (stbi_is_16_bit_from_memory(data, len)) {
     std::unique_ptr<stbi_us, StbFree> pixels(stbi_load_16_from_memory(data, len, &w, &h, &c, 0));
-    require(pixels != nullptr, path.string(), failure("cannot decode image"));
+    require(pixels != nullptr, source, failure("cannot decode image"));
     at::Tensor out = at::empty({h, w, c}, at::TensorOptions().dtype(at::kFloat));
     float* dst = out.data_ptr<float>();
     const std::int64_t n = std::int64_t(h) * w * c;
@@ -103,7 +106,7 @@ at::Tensor read_image(const fs::path& path) {
     return out;
   }
   std::unique_ptr<stbi_uc, StbFree> pixels(stbi_load_from_memory(data, len, &w, &h, &c, 0));
-  require(pixels != nullptr, path.string(), failure("cannot decode image"));
+  require(pixels != nullptr, source, failure("cannot decode image"));
   at::Tensor out = at::empty({h, w, c}, at::TensorOptions().dtype(at::kFloat));
   float* dst = out.data_ptr<float>();
   const std::int64_t n = std::int64_t(h) * w * c;
@@ -111,8 +114,16 @@ at::Tensor read_image(const fs::path& path) {
   return out;
 }
 
+at::Tensor read_image(const fs::path& path) {
+  return decode_image(read_file(path), path.string());
+}
+
 void write_png(const fs::path& path, const at::Tensor& image) {
   write_encoded(path, to_bytes(image, path.string()), false, 0);
+}
+
+std::string encode_png(const at::Tensor& image) {
+  return encode(to_bytes(image, "PNG image"), false, 0, "PNG image");
 }
 
 void write_jpeg(const fs::path& path, const at::Tensor& image, int quality) {
@@ -124,7 +135,7 @@ void write_jpeg(const fs::path& path, const at::Tensor& image, int quality) {
 
 at::Tensor read_label_png(const fs::path& path) {
   const std::string bytes = read_file(path);
-  const int len = checked_size(bytes, path);
+  const int len = checked_size(bytes, path.string());
   const auto* data = reinterpret_cast<const stbi_uc*>(bytes.data());
   int w = 0, h = 0, c = 0;
   require(stbi_info_from_memory(data, len, &w, &h, &c) != 0, path.string(),

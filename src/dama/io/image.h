@@ -5,16 +5,21 @@
 #include <ATen/core/Tensor.h>
 
 #include <filesystem>
+#include <string>
 
 namespace dama::io {
 
 // 8- or 16-bit PNG, JPEG (and the other formats stb decodes) → (H,W,C) float32 in [0,1],
 // C = the file's channel count, 1..4 (grey, grey+alpha, RGB, RGBA).
 at::Tensor read_image(const std::filesystem::path& path);
+// The same from the file's bytes in memory (an embedded texture); errors name `source`.
+at::Tensor decode_image(const std::string& bytes, const std::string& source);
 
 // (H,W,C) float32 in [0,1] (clamped, rounded to 8 bits), C = 1..4; (H,W) is taken as C = 1.
 // A uint8 tensor is written as is.
 void write_png(const std::filesystem::path& path, const at::Tensor& image);
+// The PNG file write_png would write, in memory (errors name "PNG image").
+std::string encode_png(const at::Tensor& image);
 // Same input as write_png; quality 1..100. For previews; datasets use PNG.
 void write_jpeg(const std::filesystem::path& path, const at::Tensor& image, int quality = 95);
 

@@ -230,6 +230,11 @@ void shade(const PreparedMesh& m, const geometry::Camera& cam, const MeshLightin
     const float* uv = m.face_uvs.data_ptr<float>() + 6 * f;
     sample_texture(m.texture, b[0] * uv[0] + b[1] * uv[2] + b[2] * uv[4],
                    b[0] * uv[1] + b[1] * uv[3] + b[2] * uv[5], rgb);
+    if (m.vertex_colors.defined()) {
+      const float* C = m.vertex_colors.data_ptr<float>();
+      for (int d = 0; d < 3; ++d)
+        rgb[d] *= b[0] * C[3 * fv[0] + d] + b[1] * C[3 * fv[1] + d] + b[2] * C[3 * fv[2] + d];
+    }
   } else if (m.vertex_colors.defined()) {
     const float* C = m.vertex_colors.data_ptr<float>();
     for (int d = 0; d < 3; ++d)

@@ -13,7 +13,7 @@ namespace dama::render {
 struct MeshRenderInput {
   at::Tensor vertices;       // (V,3) float32 world
   at::Tensor faces;          // (F,3) int64
-  at::Tensor vertex_colors;  // (V,3) float32 [0,1], optional
+  at::Tensor vertex_colors;  // (V,3) float32 [0,1], optional (with a texture: multiplies it)
   at::Tensor face_colors;    // (F,3) float32 [0,1], optional (used when vertex_colors is absent)
   at::Tensor face_uvs;       // (F,3,2) float32 texture coordinates per corner, optional
   at::Tensor texture;  // (Ht,Wt,3) float32 [0,1], optional; (u,v) = (0,0) is the top-left texel

@@ -14,6 +14,7 @@
 #include "dama/core/log.h"
 #include "dama/core/progress.h"
 #include "dama/io/dataset.h"
+#include "dama/io/gltf.h"
 #include "dama/io/image.h"
 #include "dama/io/mesh_io.h"
 #include "dama/io/npz.h"
@@ -91,6 +92,45 @@ at::Tensor body_face_labels(const DressedAvatar& avatar, int64_t coarse_faces) {
     labels[f] = static_cast<std::uint8_t>(best);
   }
   return labels;
+}
+
+// Mesh names the import heuristics recognise.
+const char* glb_part_name(GarmentKind kind) {
+  switch (kind) {
+    case GarmentKind::kTShirt:
+      return "TShirt";
+    case GarmentKind::kLongSleeve:
+      return "LongSleeveShirt";
+    case GarmentKind::kTrousers:
+      return "Trousers";
+    case GarmentKind::kShorts:
+      return "Shorts";
+    case GarmentKind::kJacket:
+      return "Jacket";
+    case GarmentKind::kShoes:
+      return "Shoes";
+    case GarmentKind::kHair:
+      return "Hair";
+  }
+  return "Garment";
+}
+
+// The rendered mesh as one part per layer (body, then each garment), each with only the
+// vertices its faces use.
+std::vector<io::GlbPart> glb_parts(const AvatarMesh& mesh, const DressedAvatar& avatar) {
+  std::vector<io::GlbPart> parts;
+  for (std::size_t i = 0; i + 1 < mesh.face_start.size(); ++i) {
+    const at::Tensor faces = mesh.input.faces.slice(0, mesh.face_start[i], mesh.face_start[i + 1]);
+    const auto [used, inverse] = at::_unique(faces.reshape({-1}), true, true);
+    io::GlbPart p;
+    p.name = i == 0 ? "Body" : glb_part_name(avatar.garments[i - 1].spec.kind);
+    p.material = i == 0 ? "Skin" : p.name + "Material";
+    p.vertices = mesh.input.vertices.index_select(0, used);
+    p.faces = inverse.reshape({-1, 3});
+    p.colors = mesh.input.vertex_colors.index_select(0, used);
+    parts.push_back(std::move(p));
+  }
+  return parts;
 }
 
 // Everything synthesize() writes, into the folder `out`.
@@ -187,6 +227,7 @@ SynthReport synthesize_into(const SynthOptions& o, const fs::path& out) {
   const SurfaceSamples all = sample_surface(full, o.samples, sample_seed + 3);
   write_samples(out / "gt" / "samples_full.ply",
                 select_samples(all, visible_samples(all, render_face, cameras, images)));
+  if (o.export_glb) io::write_parts_glb(out / "subject.glb", glb_parts(mesh, avatar));
 
   Json synth = {
       {"version", 1},

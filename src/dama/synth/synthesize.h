@@ -6,7 +6,10 @@
 //   gt/body.npz (true parameters), gt/body.ply (true posed body), gt/<label>.ply per garment
 //   layer, gt/skin.ply (body faces no garment covers), gt/full.ply (skin + garments),
 //   gt/samples_<label>.ply and gt/samples_skin.ply (area-uniform samples of each surface),
-//   gt/samples_full.ply (samples of full.ply seen by at least one camera).
+//   gt/samples_full.ply (samples of full.ply seen by at least one camera); with export_glb also
+//   subject.glb (the rendered meshes as binary glTF: "Body" with material "Skin", then one
+//   vertex-coloured mesh per garment named by its kind, e.g. "TShirt" with "TShirtMaterial";
+//   metres, y up).
 #include <cstdint>
 #include <filesystem>
 #include <string>
@@ -27,7 +30,8 @@ struct SynthOptions {
   int64_t samples = 100000;    // points per samples_*.ply (before the visibility filter of full)
   int64_t body_faces = 30000;  // built-in body template size
   DressOptions dress;
-  bool overwrite = false;  // replace an existing, non-empty output folder
+  bool overwrite = false;   // replace an existing, non-empty output folder
+  bool export_glb = false;  // also write subject.glb
 };
 
 struct SynthReport {
