@@ -158,6 +158,18 @@ def layer_names(c):
     return [l["name"] for l in json.loads((c.avatar / "avatar.json").read_text())["layers"]]
 
 
+# A tetrahedron 1.7 m tall named as a body part: a valid subject mesh for `dama import`.
+OBJ_BODY = "o Body\nv 0 0 0\nv 0.4 0 0\nv 0 0 0.3\nv 0 1.7 0\nf 1 3 2\nf 1 2 4\nf 2 3 4\nf 3 1 4\n"
+
+
+def imp(c, text, *extra, mesh="s.obj"):
+    """dama import of c.dir/<mesh> (written from `text` unless None)."""
+    if text is not None:
+        (c.dir / mesh).write_text(text)
+    return ["import", "--mesh", c.dir / mesh, "--out", c.out, "--res", 32, "--train-views", 2,
+            "--test-views", 1, "--samples", 100, *extra]
+
+
 PLY_HEAD = ("ply\nformat ascii 1.0\nelement vertex {n}\nproperty float x\nproperty float y\n"
             "property float z\nelement face 1\nproperty list uchar int vertex_indices\n"
             "end_header\n")
@@ -330,6 +342,22 @@ CASES = [
     ("synth res 100000", lambda c: ["synth", "--subject", 0, "--res", 100000, "--out", c.out], "--res"),
     ("synth unknown subject", lambda c: ["synth", "--subject", 99, "--out", c.out], "subject 99"),
     ("synth negative samples", lambda c: ["synth", "--subject", 0, "--res", 32, "--samples", -1, "--out", c.out], "--samples"),
+    # import
+    ("import mesh missing", lambda c: imp(c, None), "file not found"),
+    ("import mesh random bytes", lambda c: (random_bytes(c.dir / "s.glb"), imp(c, None, mesh="s.glb"))[1], "s.glb"),
+    ("import mesh without triangles", lambda c: imp(c, "o Body\nv 0 0 0\nv 0 1.7 0\nl 1 2\n"), "s.obj"),
+    ("import NaN vertex", lambda c: imp(c, OBJ_BODY.replace("v 0 1.7 0", "v nan 1.7 0")), "not all finite"),
+    ("import unrecognisable part names", lambda c: imp(c, OBJ_BODY.replace("o Body", "o Thing")), "no name that says what they are: Thing"),
+    ("import parts map invalid JSON", lambda c: ((c.dir / "p.json").write_text("[{"), imp(c, OBJ_BODY, "--parts", c.dir / "p.json"))[1], "p.json"),
+    ("import parts map unknown label", lambda c: ((c.dir / "p.json").write_text('[{"node": "*", "label": "cape"}]'), imp(c, OBJ_BODY, "--parts", c.dir / "p.json"))[1], "unknown label"),
+    ("import parts map unknown key", lambda c: ((c.dir / "p.json").write_text('[{"nodes": "*", "label": "skin"}]'), imp(c, OBJ_BODY, "--parts", c.dir / "p.json"))[1], "unknown key 'nodes'"),
+    ("import face labels wrong count", lambda c: ((c.dir / "l.npy").write_bytes(npy(np.ones(7, np.uint8))), imp(c, OBJ_BODY, "--parts", c.dir / "l.npy"))[1], "7 labels for 4 faces"),
+    ("import face label unknown", lambda c: ((c.dir / "l.npy").write_bytes(npy(np.array([1, 1, 9, 1], np.uint8))), imp(c, OBJ_BODY, "--parts", c.dir / "l.npy"))[1], "face 2 has label 9"),
+    ("import units unknown", lambda c: imp(c, OBJ_BODY.replace("1.7", "5")), "cannot tell the units"),
+    ("import up axis x", lambda c: imp(c, OBJ_BODY, "--up", "x"), "--up"),
+    ("import unknown body model", lambda c: imp(c, OBJ_BODY, "--body", "smpl"), "--body"),
+    ("import smplx without model path", lambda c: imp(c, OBJ_BODY, "--body", "smplx"), "--model-path"),
+    ("import scale NaN", lambda c: imp(c, OBJ_BODY, "--scale", "nan"), "--scale"),
     # global options and usage
     ("threads 0", lambda c: ["--threads", 0, "info", c.fixtures / "data"], "--threads"),
     ("seed not a number", lambda c: ["synth", "--seed", "abc", "--out", c.out], "--seed"),
