@@ -86,3 +86,8 @@ if(DAMA_NODE)
 else()
   message(WARNING "dama: node not found: the viewer's browser test is not run (scripts/setup.sh installs it)")
 endif()
+
+# scripts/convert_4ddress.py (4D-DRESS → a mesh, per-face labels and body.npz for dama import).
+add_test(NAME scripts.convert_4ddress
+         COMMAND /usr/bin/python3 -m pytest -q -p no:cacheprovider
+                 ${CMAKE_CURRENT_SOURCE_DIR}/scripts/test_convert_4ddress.py)
