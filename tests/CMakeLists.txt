@@ -13,6 +13,11 @@ file(RELATIVE_PATH dama_from_tests ${CMAKE_CURRENT_BINARY_DIR} ${CMAKE_BINARY_DI
 target_compile_definitions(dama_test_support PRIVATE DAMA_TEST_PYTHON="/usr/bin/python3"
                            DAMA_FROM_TESTS="${dama_from_tests}")
 
+# ctest -j runs tests side by side, each with as many OpenMP threads as there are cores: threads
+# that spin while they wait then take the cores from the other test (measured: two viewer
+# fixtures side by side took 91 s with spinning, 17 s without, 12.5 s for one alone).
+set(DAMA_TEST_ENVIRONMENT "OMP_WAIT_POLICY=PASSIVE")
+
 # Tests of modules still being written: built (so they keep compiling) but not registered with
 # CTest until their module is finished. Listed loudly at configure time.
 set(DAMA_TESTS_IN_PROGRESS)
@@ -43,7 +48,8 @@ foreach(src ${test_sources})
     continue()
   endif()
   gtest_discover_tests(${name} DISCOVERY_MODE PRE_TEST DISCOVERY_TIMEOUT 60
-                       WORKING_DIRECTORY ${CMAKE_CURRENT_BINARY_DIR})
+                       WORKING_DIRECTORY ${CMAKE_CURRENT_BINARY_DIR}
+                       PROPERTIES ENVIRONMENT "${DAMA_TEST_ENVIRONMENT}")
 endforeach()
 
 # tests/python/test_*.py: pytest files for the Python package, one CTest test each, run by the
@@ -56,7 +62,7 @@ if(DAMA_PYTHON_PACKAGE_PARENT)
              COMMAND ${DAMA_PYTHON_EXECUTABLE} -m pytest -q -p no:cacheprovider ${src})
     # COST: started first, beside the longest C++ test, when CTest has no timings yet (CI).
     set_tests_properties(python.${name} PROPERTIES COST 200
-                         ENVIRONMENT "PYTHONPATH=${DAMA_PYTHON_PACKAGE_PARENT};DAMA_EXECUTABLE=$<TARGET_FILE:dama>")
+                         ENVIRONMENT "${DAMA_TEST_ENVIRONMENT};PYTHONPATH=${DAMA_PYTHON_PACKAGE_PARENT};DAMA_EXECUTABLE=$<TARGET_FILE:dama>")
   endforeach()
 endif()
 
@@ -67,7 +73,7 @@ foreach(shard 0 1)
            COMMAND /usr/bin/python3 -m pytest -q -p no:cacheprovider
                    ${CMAKE_CURRENT_SOURCE_DIR}/bad_inputs/test_bad_inputs.py)
   set_tests_properties(bad_inputs.shard${shard} PROPERTIES COST 150
-                       ENVIRONMENT "DAMA_SHARD=${shard}/2;DAMA_EXECUTABLE=$<TARGET_FILE:dama>")
+                       ENVIRONMENT "${DAMA_TEST_ENVIRONMENT};DAMA_SHARD=${shard}/2;DAMA_EXECUTABLE=$<TARGET_FILE:dama>")
 endforeach()
 
 # `dama view` in a real browser (tests/viewer/): a fixture avatar made by the `dama` executable,
@@ -78,11 +84,12 @@ if(DAMA_NODE)
   add_test(NAME viewer.fixture
            COMMAND bash ${CMAKE_CURRENT_SOURCE_DIR}/viewer/make_fixture.sh $<TARGET_FILE:dama>
                    ${viewer_fixture})
-  set_tests_properties(viewer.fixture PROPERTIES FIXTURES_SETUP viewer COST 120)
+  set_tests_properties(viewer.fixture PROPERTIES FIXTURES_SETUP viewer COST 120
+                       ENVIRONMENT "${DAMA_TEST_ENVIRONMENT}")
   add_test(NAME viewer.browser
            COMMAND ${DAMA_NODE} --test ${CMAKE_CURRENT_SOURCE_DIR}/viewer/viewer.test.mjs)
   set_tests_properties(viewer.browser PROPERTIES FIXTURES_REQUIRED viewer COST 110
-                       ENVIRONMENT "DAMA_EXECUTABLE=$<TARGET_FILE:dama>;DAMA_VIEWER_FIXTURE=${viewer_fixture}")
+                       ENVIRONMENT "${DAMA_TEST_ENVIRONMENT};DAMA_EXECUTABLE=$<TARGET_FILE:dama>;DAMA_VIEWER_FIXTURE=${viewer_fixture}")
 else()
   message(WARNING "dama: node not found: the viewer's browser test is not run (scripts/setup.sh installs it)")
 endif()

@@ -4,6 +4,8 @@
 #include <gtest/gtest.h>
 #include <torch/torch.h>
 
+#include <cmath>
+#include <cstdio>
 #include <fstream>
 
 #include "dama/body/builtin.h"
@@ -259,7 +261,13 @@ TEST(ImportBodyFit, FindsATPosedTurnedBodyInAZUpCentimetreFileFromNothing) {
   EXPECT_NE(fit.start.find("T-pose"), std::string::npos) << fit.start;
   body::BodyParams moved = truth;
   moved.transl = truth.transl + pl.translation.to(at::kFloat);
-  EXPECT_LT(joint_error_mm(fit.params, moved), 15.0) << fit.start;
+  const double error = joint_error_mm(fit.params, moved);
+  std::printf(
+      "T-pose fit: %s, joint error %.2f mm, skin %.2f mm mean / %.2f mm p95, %.2f %% "
+      "outside the clothing, %.1f s\n",
+      fit.start.c_str(), error, fit.skin_mean_mm, fit.skin_p95_mm, fit.outside_percent,
+      fit.seconds);
+  EXPECT_LT(error, 15.0) << fit.start;
   EXPECT_LT(fit.skin_mean_mm, 5.0);
   EXPECT_LT(fit.outside_percent, 5.0);
   EXPECT_FALSE(fit.poor) << fit.verdict;
@@ -290,18 +298,19 @@ TEST(ImportRoundTrip, ASynthesisedSubjectImportsToItsOwnImagesMasksAndBody) {
 
   const io::Dataset a = io::read_dataset(dir / "synth"), b = io::read_dataset(dir / "imported");
   ASSERT_EQ(a.views.size(), b.views.size());
-  for (std::size_t v = 0; v < a.views.size(); ++v) {
-    EXPECT_GE(psnr(a.load_image(static_cast<int>(v)), b.load_image(static_cast<int>(v))), 35.0)
-        << v;
-    const double same = (a.load_mask(static_cast<int>(v)) == b.load_mask(static_cast<int>(v)))
-                            .to(at::kFloat)
-                            .mean()
-                            .item<double>();
+  double worst_psnr = INFINITY, worst_mask = 1;
+  for (int v = 0; v < static_cast<int>(a.views.size()); ++v) {
+    const double p = psnr(a.load_image(v), b.load_image(v));
+    const double same = (a.load_mask(v) == b.load_mask(v)).to(at::kFloat).mean().item<double>();
+    EXPECT_GE(p, 35.0) << v;
     EXPECT_GE(same, 0.99) << v;
+    worst_psnr = std::min(worst_psnr, p);
+    worst_mask = std::min(worst_mask, same);
   }
   body::BodyParams truth = body::read_body_params_npz(dir / "synth" / "gt" / "body.npz");
   truth.transl = truth.transl + r.placement.translation.to(at::kFloat);
-  EXPECT_LT(joint_error_mm(r.fit.params, truth), 15.0) << r.fit.start;
+  const double error = joint_error_mm(r.fit.params, truth);
+  EXPECT_LT(error, 15.0) << r.fit.start;
 
   for (const char* f : {"fit.json", "fit.png", "import.json", "body.npz", "gt/face_labels.npy",
                         "gt/samples_full.ply", "gt/skin.ply", "gt/upper.ply", "gt/lower.ply"}) {
@@ -311,5 +320,11 @@ TEST(ImportRoundTrip, ASynthesisedSubjectImportsToItsOwnImagesMasksAndBody) {
   const at::Tensor la = io::read_npy(dir / "synth" / "gt" / "face_labels.npy").to(at::kLong);
   const at::Tensor lb = io::read_npy(dir / "imported" / "gt" / "face_labels.npy").to(at::kLong);
   ASSERT_EQ(la.sizes(), lb.sizes());
-  EXPECT_GE((la == lb).to(at::kFloat).mean().item<double>(), 0.9);
+  const double agree = (la == lb).to(at::kFloat).mean().item<double>();
+  EXPECT_GE(agree, 0.9);
+  std::printf(
+      "round trip: images %.2f dB PSNR or more, masks %.4f equal or more, joint error "
+      "%.2f mm (%s), skin %.2f mm mean / %.2f mm p95, body face labels %.4f equal\n",
+      worst_psnr, worst_mask, error, r.fit.start.c_str(), r.fit.skin_mean_mm, r.fit.skin_p95_mm,
+      agree);
 }

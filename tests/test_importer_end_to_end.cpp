@@ -29,14 +29,15 @@ TEST(ImportEndToEnd, ImportReconstructEvaluateWithNoPenetration) {
                 views + "--out " + (dir / "synth").string()),
             0);
   ASSERT_EQ(run("import --mesh " + (dir / "synth" / "subject.glb").string() + views +
-                "--fit-iterations 150 --out " + (dir / "data").string()),
+                "--fit-iterations 150 --body-faces 12000 --out " + (dir / "data").string()),
             0);
   const Json fit = read_json(dir / "data" / "fit.json");
   EXPECT_EQ(fit.at("verdict").get<std::string>(), "good");
   EXPECT_LT(fit.at("skin_to_body_mean_mm").get<double>(), 5.0);
 
   // Stage 3 at a third of the test preset's iterations: the checks below do not need more.
-  std::ofstream(dir / "config.json") << R"({"resolution": 64, "stage1": {"body_iterations": 30},
+  std::ofstream(dir / "config.json")
+      << R"({"resolution": 64, "builtin_faces": 12000, "stage1": {"body_iterations": 30},
             "stage3": {"iterations_per_layer": 15, "joint_iterations": 10}})";
   ASSERT_EQ(run("reconstruct --preset test --config " + (dir / "config.json").string() +
                 " --data " + (dir / "data").string() + " --out " + (dir / "avatar").string()),

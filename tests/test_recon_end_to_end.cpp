@@ -45,7 +45,7 @@ struct Pipeline {
                   data.string()),
               0);
     // At 96² (the preset's) a one-pixel rasterizer filter is a large share of an arm's width.
-    std::ofstream(config) << R"({"resolution": 256, "checkpoint_every": 10})";
+    std::ofstream(config) << R"({"resolution": 256})";
     // The reconstruction must not need the ground truth: it is out of the dataset meanwhile.
     fs::rename(data / "gt", dir / "gt_hidden");
     EXPECT_EQ(run("reconstruct --preset test --config " + config.string() + " --data " +
@@ -125,11 +125,18 @@ void expect_no_hole_where_a_garment_was(const Pipeline& p) {
   EXPECT_GE(removed, 2);
 }
 
+// Resuming does not depend on the resolution or the iteration counts: a short run at 64² is
+// its reference, not the 256² avatar above (which would double this test's time).
 void expect_killed_run_resumes_to_the_same_avatar(const Pipeline& p) {
+  const fs::path config = p.dir / "resume_config.json", reference = p.dir / "reference";
+  std::ofstream(config) << R"({"resolution": 64, "checkpoint_every": 5,
+      "stage1": {"iterations": 60, "body_iterations": 20},
+      "stage3": {"iterations_per_layer": 15, "joint_iterations": 10}})";
+  const std::string args =
+      " --preset test --config " + config.string() + " --data " + p.data.string() + " --out ";
+  ASSERT_EQ(run("reconstruct" + args + reference.string()), 0);
   const fs::path out = p.dir / "resumed";
-  const std::string cmd = kDama + " --quiet reconstruct --preset test --config " +
-                          p.config.string() + " --data " + p.data.string() + " --out " +
-                          out.string();
+  const std::string cmd = kDama + " --quiet reconstruct" + args + out.string();
   const fs::path pid_file = p.dir / "pid";
   ASSERT_EQ(std::system((cmd + " > /dev/null 2>&1 & echo $! > " + pid_file.string()).c_str()), 0);
   // Kill it (SIGKILL, no clean-up) as soon as stage 1 has written its first checkpoint.
@@ -148,11 +155,9 @@ void expect_killed_run_resumes_to_the_same_avatar(const Pipeline& p) {
   EXPECT_NE(run("reconstruct --preset test --data " + p.data.string() + " --out " + out.string()),
             0)
       << "a second run without --resume must refuse to mix with the first";
-  ASSERT_EQ(run("reconstruct --resume --preset test --config " + p.config.string() + " --data " +
-                p.data.string() + " --out " + out.string()),
-            0);
+  ASSERT_EQ(run("reconstruct --resume" + args + out.string()), 0);
   int compared = 0;
-  for (const auto& e : fs::directory_iterator(p.avatar / "layers")) {
+  for (const auto& e : fs::directory_iterator(reference / "layers")) {
     EXPECT_EQ(bytes_of(e.path()), bytes_of(out / "layers" / e.path().filename()))
         << e.path().filename();
     ++compared;

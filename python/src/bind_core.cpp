@@ -237,9 +237,13 @@ void bind_synth(py::module_& m) {
       "synth",
       [](int subject, const std::filesystem::path& out, int res, std::uint64_t seed,
          int train_views, int test_views, double fit_noise_deg, double fit_noise_shape,
-         double fit_noise_transl, bool overwrite) {
+         double fit_noise_transl, std::int64_t samples, std::int64_t body_faces, bool export_glb,
+         bool overwrite) {
         synth::SynthOptions o;
         o.overwrite = overwrite;
+        o.samples = samples;
+        o.body_faces = body_faces;
+        o.export_glb = export_glb;
         o.subject = subject;
         o.resolution = res;
         o.seed = seed;
@@ -259,7 +263,7 @@ void bind_synth(py::module_& m) {
       "Writes synthetic subject `subject` (0..9) as a dataset with ground truth (dama synth)",
       "subject"_a, "out"_a, "res"_a = 512, "seed"_a = 0, "train_views"_a = 20, "test_views"_a = 12,
       "fit_noise_deg"_a = 3.0, "fit_noise_shape"_a = 0.015, "fit_noise_transl"_a = 0.005,
-      "overwrite"_a = false);
+      "samples"_a = 100000, "body_faces"_a = 30000, "export_glb"_a = false, "overwrite"_a = false);
   m.attr("NUM_SUBJECTS") = synth::kNumSubjects;
 }
 

@@ -32,10 +32,10 @@ def fixtures(tmp_path_factory):
     """A tiny dataset and a tiny avatar reconstructed from it, both valid."""
     root = tmp_path_factory.mktemp("fixtures")
     r = dama("synth", "--subject", 0, "--res", 32, "--train-views", 2, "--test-views", 1,
-             "--samples", 200, "--out", root / "data")
+             "--samples", 200, "--body-faces", 12000, "--out", root / "data")
     assert r.returncode == 0, r.stderr
     (root / "cfg.json").write_text(json.dumps(
-        {"resolution": 32, "stage1": {"iterations": 5, "body_iterations": 3},
+        {"resolution": 32, "builtin_faces": 12000, "stage1": {"iterations": 5, "body_iterations": 3},
          "stage3": {"iterations_per_layer": 3, "joint_iterations": 3}}))
     r = dama("reconstruct", "--preset", "test", "--config", root / "cfg.json", "--data",
              root / "data", "--out", root / "avatar", timeout=300)

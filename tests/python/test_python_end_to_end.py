@@ -11,7 +11,7 @@ import dama
 
 DAMA = os.environ.get("DAMA_EXECUTABLE", "dama")
 # A short `test` preset run at the data's 64²: what matters here is that both sides agree.
-CONFIG = {"resolution": 64, "checkpoint_every": 5,
+CONFIG = {"resolution": 64, "checkpoint_every": 5, "builtin_faces": 12000,
           "stage1": {"iterations": 60, "body_iterations": 10},
           "stage3": {"iterations_per_layer": 10, "joint_iterations": 10}}
 
@@ -41,7 +41,7 @@ def run(tmp_path_factory):
     root = tmp_path_factory.mktemp("e2e")
     data = root / "data"
     report = dama.synth(0, data, res=64, train_views=4, test_views=2, fit_noise_deg=0,
-                        fit_noise_shape=0, fit_noise_transl=0)
+                        fit_noise_shape=0, fit_noise_transl=0, samples=3000, body_faces=12000)
     assert report["garment_faces"] > 0
     stages = []
     summary = dama.reconstruct(data, root / "py", preset="test", config=CONFIG,

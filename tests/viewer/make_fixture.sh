@@ -10,10 +10,10 @@ out="$2"
 rm -rf "$out"
 mkdir -p "$out"
 cat > "$out/config.json" << 'JSON'
-{"resolution": 64, "stage1": {"iterations": 60, "body_iterations": 10},
+{"resolution": 64, "builtin_faces": 12000, "stage1": {"iterations": 60, "body_iterations": 10},
  "stage3": {"iterations_per_layer": 10, "joint_iterations": 10}}
 JSON
-"$dama" --quiet synth --subject 0 --res 64 --train-views 4 --test-views 1 --samples 2000 \
+"$dama" --quiet synth --subject 0 --res 64 --train-views 4 --test-views 1 --samples 2000 --body-faces 12000 \
   --fit-noise-deg 0 --fit-noise-shape 0 --fit-noise-transl 0 --out "$out/data"
 "$dama" --quiet reconstruct --preset test --config "$out/config.json" --data "$out/data" \
   --out "$out/avatar"

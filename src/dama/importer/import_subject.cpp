@@ -12,13 +12,13 @@
 #include "dama/core/json.h"
 #include "dama/core/labels.h"
 #include "dama/core/log.h"
-#include "dama/core/progress.h"
 #include "dama/geometry/mesh_distance.h"
 #include "dama/geometry/trimesh.h"
 #include "dama/io/dataset.h"
 #include "dama/io/image.h"
 #include "dama/io/npz.h"
 #include "dama/synth/scene.h"
+#include "dama/synth/synthesize.h"
 
 namespace fs = std::filesystem;
 
@@ -99,8 +99,8 @@ synth::ColoredMesh submesh(const MergedMesh& m, const at::Tensor& keep) {
   return out;
 }
 
-// Front and side views of the subject with the fitted body over it: the body tinted blue where
-// it is hidden, red where it lies in front of (outside) the subject.
+// Front and side views of the subject with the fitted body over it: the body's outline in blue,
+// red where the body lies in front of (outside) the subject.
 at::Tensor fit_overlay(const MergedMesh& subject, const at::Tensor& body_vertices,
                        const at::Tensor& body_faces, double yaw, double height) {
   render::MeshRenderInput s;
@@ -129,10 +129,14 @@ at::Tensor fit_overlay(const MergedMesh& subject, const at::Tensor& body_vertice
     const at::Tensor none = rs.face_id < 0;
     const at::Tensor out_front =
         body & (none | (rb.depth.squeeze(2) < rs.depth.squeeze(2) - 0.002));
+    // The body's outline: its silhouette less the silhouette eroded by two pixels.
+    const at::Tensor mask = body.to(at::kFloat).view({1, 1, cam.height, cam.width});
+    const at::Tensor eroded = -at::max_pool2d(-mask, {5, 5}, {1, 1}, {2, 2});
+    const at::Tensor outline = ((mask - eroded) > 0.5).view({cam.height, cam.width});
     at::Tensor img = rs.rgb.clone();
-    const at::Tensor blue = at::tensor({0.2f, 0.4f, 1.f}).view({1, 1, 3});
+    const at::Tensor blue = at::tensor({0.1f, 0.3f, 1.f}).view({1, 1, 3});
     const at::Tensor red = at::tensor({1.f, 0.1f, 0.1f}).view({1, 1, 3});
-    img = at::where(body.unsqueeze(2), 0.7 * img + 0.3 * blue, img);
+    img = at::where(outline.unsqueeze(2), blue.expand_as(img), img);
     img = at::where(out_front.unsqueeze(2), 0.3 * img + 0.7 * red, img);
     panels.push_back(img);
   }
@@ -242,29 +246,11 @@ ImportReport import_into(const ImportOptions& o, const fs::path& out) {
   dataset.body.model = o.body_model;
   dataset.body.model_path = o.body_model == "smplx" ? fs::absolute(o.model_path).string() : "";
   dataset.body.params = "body.npz";
-  std::vector<synth::ViewImages> images;
-  std::vector<geometry::Camera> cameras;
+  const synth::RenderedViews views = synth::write_views(render_mesh, rig, o.supersample, dataset);
   at::Tensor seen = at::zeros({mesh.faces.size(0)}, at::kBool);
-  {
-    ProgressBar bar("render", static_cast<long>(rig.views.size()));
-    for (std::size_t i = 0; i < rig.views.size(); ++i) {
-      const synth::RigView& view = rig.views[i];
-      synth::ViewImages img = synth::render_view(render_mesh, view.camera, o.supersample);
-      io::DatasetView dv;
-      dv.camera = view.camera;
-      dv.split = view.split;
-      dv.image = "images/" + view.camera.name + ".png";
-      dv.mask = "masks/" + view.camera.name + ".png";
-      io::write_png(out / dv.image, img.rgba);
-      io::write_label_png(out / dv.mask, img.labels);
-      dataset.views.push_back(dv);
-      cameras.push_back(view.camera);
-      const at::Tensor ids = img.face_id.reshape(-1);
-      seen.index_fill_(0, ids.index_select(0, (ids >= 0).nonzero().view(-1)), true);
-      img.rgba = at::Tensor();
-      images.push_back(std::move(img));
-      bar.update(static_cast<long>(i + 1));
-    }
+  for (const synth::ViewImages& img : views.images) {
+    const at::Tensor ids = img.face_id.reshape(-1);
+    seen.index_fill_(0, ids.index_select(0, (ids >= 0).nonzero().view(-1)), true);
   }
   report.seconds_render = seconds_since(t);
 
@@ -300,9 +286,9 @@ ImportReport import_into(const ImportOptions& o, const fs::path& out) {
   std::vector<int64_t> identity(static_cast<std::size_t>(mesh.faces.size(0)));
   for (std::size_t f = 0; f < identity.size(); ++f) identity[f] = static_cast<int64_t>(f);
   const synth::SurfaceSamples all = synth::sample_surface(full, o.samples, seed + 3);
-  synth::write_samples(
-      out / "gt" / "samples_full.ply",
-      synth::select_samples(all, synth::visible_samples(all, identity, cameras, images)));
+  synth::write_samples(out / "gt" / "samples_full.ply",
+                       synth::select_samples(all, synth::visible_samples(
+                                                      all, identity, views.cameras, views.images)));
   write_json(out / "fit.json", fit_json(report.fit));
   write_json(out / "import.json", import_json(o, report));
   io::write_scene_json(dataset);

@@ -22,8 +22,8 @@ NLOHMANN_DEFINE_TYPE_NON_INTRUSIVE_WITH_DEFAULT(
     skin_under_garments, distance_on_surface, hair_priors, joint_rotations, joint_colors,
     optimise_opacity, initial_opacity)
 NLOHMANN_DEFINE_TYPE_NON_INTRUSIVE_WITH_DEFAULT(ReconConfig, preset, seed, resolution, subdivide,
-                                                mean_param, method, checkpoint_every, stage1,
-                                                stage2, stage3)
+                                                builtin_faces, mean_param, method,
+                                                checkpoint_every, stage1, stage2, stage3)
 
 namespace {
 
@@ -119,6 +119,8 @@ void validate_config(const ReconConfig& c, const std::string& source) {
         "must be 0 (the data's) or in 16..8192");
   check(c.subdivide <= avatar::kMaxSubdivide, "subdivide",
         "must be in 0.." + std::to_string(avatar::kMaxSubdivide));
+  check(c.builtin_faces >= 1000 && c.builtin_faces <= 1000000, "builtin_faces",
+        "must be in 1000..1000000");
   check(c.mean_param == "positive" || c.mean_param == "signed" || c.mean_param == "free",
         "mean_param", "must be positive, signed or free, not '" + c.mean_param + "'");
   check(c.method == "dama" || c.method == "2dgs", "method",

@@ -83,6 +83,7 @@ struct ReconConfig {
   std::uint64_t seed = 0;
   int resolution = 0;                   // longest image side used for training; 0 = the data's own
   int subdivide = 1;                    // midpoint subdivisions of the body before anchoring
+  std::int64_t builtin_faces = 30000;   // the built-in body template's faces (SMPL-X: unused)
   std::string mean_param = "positive";  // positive | signed | free (Table 3 ablation)
   // "dama", or "2dgs": the plain 2DGS baseline instead of stages 1–3 (free surfels, no layers),
   // trained for 4 × stage3.iterations_per_layer + stage3.joint_iterations steps.

@@ -44,6 +44,7 @@ avatar::BodyReference body_reference(const io::Dataset& dataset, const Reconstru
   ref.model = dataset.body.model;
   ref.model_path = o.body_model_path.empty() ? dataset.body.model_path : o.body_model_path;
   ref.subdivide = o.config.subdivide;
+  ref.builtin_faces = o.config.builtin_faces;
   ref.params = body::read_body_params(dataset.body_params_path());
   ref.params.validate(dataset.body_params_path().string());
   ref.gender = ref.params.gender;

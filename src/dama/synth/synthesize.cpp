@@ -174,27 +174,9 @@ SynthReport synthesize_into(const SynthOptions& o, const fs::path& out) {
   dataset.labels = label_names();
   dataset.body.model = "builtin";
   dataset.body.params = "body.npz";
-  std::vector<ViewImages> images;
-  std::vector<geometry::Camera> cameras;
-  {
-    ProgressBar bar("render", static_cast<long>(rig.views.size()));
-    for (std::size_t i = 0; i < rig.views.size(); ++i) {
-      const RigView& view = rig.views[i];
-      ViewImages img = render_view(mesh, view.camera, o.supersample);
-      io::DatasetView dv;
-      dv.camera = view.camera;
-      dv.split = view.split;
-      dv.image = "images/" + view.camera.name + ".png";
-      dv.mask = "masks/" + view.camera.name + ".png";
-      io::write_png(out / dv.image, img.rgba);
-      io::write_label_png(out / dv.mask, img.labels);
-      dataset.views.push_back(dv);
-      cameras.push_back(view.camera);
-      img.rgba = at::Tensor();  // keep depth and face ids only
-      images.push_back(std::move(img));
-      bar.update(static_cast<long>(i + 1));
-    }
-  }
+  const RenderedViews views = write_views(mesh, rig, o.supersample, dataset);
+  const std::vector<ViewImages>& images = views.images;
+  const std::vector<geometry::Camera>& cameras = views.cameras;
   report.seconds_render = seconds_since(t);
 
   // Ground truth and metadata.
@@ -259,6 +241,29 @@ SynthReport synthesize_into(const SynthOptions& o, const fs::path& out) {
 }
 
 }  // namespace
+
+RenderedViews write_views(const AvatarMesh& mesh, const Rig& rig, int supersample,
+                          io::Dataset& dataset) {
+  RenderedViews out;
+  ProgressBar bar("render", static_cast<long>(rig.views.size()));
+  for (std::size_t i = 0; i < rig.views.size(); ++i) {
+    const RigView& view = rig.views[i];
+    ViewImages img = render_view(mesh, view.camera, supersample);
+    io::DatasetView dv;
+    dv.camera = view.camera;
+    dv.split = view.split;
+    dv.image = "images/" + view.camera.name + ".png";
+    dv.mask = "masks/" + view.camera.name + ".png";
+    io::write_png(dataset.root / dv.image, img.rgba);
+    io::write_label_png(dataset.root / dv.mask, img.labels);
+    dataset.views.push_back(dv);
+    out.cameras.push_back(view.camera);
+    img.rgba = at::Tensor();  // keep depth and face ids only
+    out.images.push_back(std::move(img));
+    bar.update(static_cast<long>(i + 1));
+  }
+  return out;
+}
 
 SynthReport synthesize(const SynthOptions& o, const fs::path& out) {
   require(o.resolution >= 16 && o.resolution <= 8192, "--res", "resolution must be in 16..8192");

@@ -13,9 +13,12 @@
 #include <cstdint>
 #include <filesystem>
 #include <string>
+#include <vector>
 
+#include "dama/io/dataset.h"
 #include "dama/synth/garments.h"
 #include "dama/synth/rig.h"
+#include "dama/synth/scene.h"
 #include "dama/synth/synth_body.h"
 
 namespace dama::synth {
@@ -42,6 +45,16 @@ struct SynthReport {
   std::string layering;  // the passing check's summary
   double seconds_body = 0, seconds_dress = 0, seconds_render = 0, seconds_write = 0;
 };
+
+// Renders every view of `rig`, writes images/<view>.png (RGBA) and masks/<view>.png under
+// dataset.root and appends the views to dataset.views; returns the views' depth and face ids
+// (their RGBA dropped) and cameras, in rig order.
+struct RenderedViews {
+  std::vector<ViewImages> images;
+  std::vector<geometry::Camera> cameras;
+};
+RenderedViews write_views(const AvatarMesh& mesh, const Rig& rig, int supersample,
+                          io::Dataset& dataset);
 
 // Written under a temporary name beside out_dir and renamed into place when complete; an
 // existing non-empty out_dir is refused unless options.overwrite.
