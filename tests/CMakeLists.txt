@@ -47,9 +47,14 @@ foreach(src ${test_sources})
     message(WARNING "dama: ${name} is built but not run: its module is unfinished")
     continue()
   endif()
+  # COST: the longest test starts first when CTest has no timings yet (a fresh clone, CI).
+  set(cost 0)
+  if(name STREQUAL "test_recon_end_to_end")
+    set(cost 1000)
+  endif()
   gtest_discover_tests(${name} DISCOVERY_MODE PRE_TEST DISCOVERY_TIMEOUT 60
                        WORKING_DIRECTORY ${CMAKE_CURRENT_BINARY_DIR}
-                       PROPERTIES ENVIRONMENT "${DAMA_TEST_ENVIRONMENT}")
+                       PROPERTIES ENVIRONMENT "${DAMA_TEST_ENVIRONMENT}" COST ${cost})
 endforeach()
 
 # tests/python/test_*.py: pytest files for the Python package, one CTest test each, run by the
