@@ -52,7 +52,8 @@ void setup(CLI::App& app) {
   app.add_option("--gender", i.gender, "SMPL-X gender: neutral (default), male, female");
   app.add_option("--body-params", o->body_params,
                  "a given body fit (.npz/.json, in the mesh's frame) to start from");
-  app.add_option("--fit-iterations", i.fit.iterations, "body fit iterations (default 300)");
+  app.add_option("--fit-iterations", i.fit.iterations, "body fit iterations (default 300)")
+      ->check(CLI::Range(0, 100000));
   app.add_option("--up", i.placement.up, "the file's up axis: y (default) or z");
   app.add_option("--scale", i.placement.scale,
                  "metres per file unit (default: from the subject's height)")
@@ -63,7 +64,8 @@ void setup(CLI::App& app) {
   app.add_option("--test-views", i.rig.test_views, "test views (default 12)");
   app.add_option("--samples", i.samples, "points per ground-truth sample cloud (default 100000)");
   app.add_option("--body-faces", i.body_faces,
-                 "built-in body template faces of gt/face_labels.npy (default 30000)");
+                 "built-in body template faces of gt/face_labels.npy (default 30000)")
+      ->check(CLI::Range(int64_t{1000}, int64_t{1000000}));
   app.add_option("--seed", i.fit.seed, "seed of the fit's samples and the ground-truth samples");
   app.add_flag("--overwrite", i.overwrite, "replace an existing --out folder");
   app.callback([o] { run(*o); });

@@ -358,6 +358,8 @@ CASES = [
     ("import unknown body model", lambda c: imp(c, OBJ_BODY, "--body", "smpl"), "--body"),
     ("import smplx without model path", lambda c: imp(c, OBJ_BODY, "--body", "smplx"), "--model-path"),
     ("import scale NaN", lambda c: imp(c, OBJ_BODY, "--scale", "nan"), "--scale"),
+    ("import negative fit iterations", lambda c: imp(c, OBJ_BODY, "--fit-iterations", -5), "--fit-iterations"),
+    ("import body template of 10 faces", lambda c: imp(c, OBJ_BODY, "--body-faces", 10), "--body-faces"),
     # global options and usage
     ("threads 0", lambda c: ["--threads", 0, "info", c.fixtures / "data"], "--threads"),
     ("seed not a number", lambda c: ["synth", "--seed", "abc", "--out", c.out], "--seed"),

@@ -329,5 +329,42 @@ test('the page draws the avatar and follows toggles, reorders, transfers and fra
   }
   assert.ok(widths[1] < 0.85 * widths[0], `silhouette widths ${widths}`);
   assert.match(await page.$eval('#frame-label', (e) => e.textContent), /frame 2 \/ 2/);
+
+  // Play steps on through the frames (from frame 2 back to frame 1); pause stops it.
+  await page.click('#play');
+  await page.waitForFunction(
+    () => /frame 1 \/ 2/.test(document.getElementById('frame-label').textContent), { timeout: 30000 });
+  await page.click('#play');
+  assert.equal(await page.$eval('#play', (e) => e.textContent), 'play');
+  await waitReady();
+  await page.$eval('#frame', (el) => {
+    el.value = 0;
+    el.dispatchEvent(new Event('input'));
+  });
+  await waitReady();
+
+  // The dataset's cameras as viewpoints: train_001 looks from the side (90°), where the
+  // outstretched arms of frame 1 are seen end on.
+  assert.equal(await page.$eval('#viewpoint', (e) => e.hidden), false);
+  const cameras = await page.$$eval('#viewpoint option', (o) => o.slice(1).map((x) => x.textContent));
+  assert.deepEqual(cameras, ['train_000', 'train_001', 'train_002', 'train_003', 'test_000']);
+  const front = (await look(layers)).width;
+  await page.select('#viewpoint', '1');
+  let side = front;
+  for (let i = 0; i < 20 && side > 0.6 * front; i++) {
+    await new Promise((r) => setTimeout(r, 500));
+    side = (await look(layers)).width;
+  }
+  assert.ok(side < 0.6 * front, `silhouette width ${front} → ${side} from the side camera`);
+  console.log(`viewpoint train_001: silhouette width ${front} → ${side} px`);
+
+  // Every download link answers with a file.
+  const links = await page.$$eval('#downloads a', (as) => as.map((a) => a.getAttribute('href')));
+  assert.ok(links.length >= layers.length + 1, JSON.stringify(links));
+  for (const href of links) {
+    const r = await request('GET', href);
+    assert.equal(r.status, 200, href);
+    assert.ok(r.body.length > 100, `${href}: ${r.body.length} bytes`);
+  }
   console.log(`page checks done in ${Date.now() - t0} ms`);
 });

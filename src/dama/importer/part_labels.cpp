@@ -7,6 +7,7 @@
 #include <cctype>
 #include <cstdio>
 #include <sstream>
+#include <utility>
 
 #include "dama/core/error.h"
 #include "dama/core/json.h"
@@ -108,13 +109,12 @@ std::vector<Rule> read_rules(const fs::path& path) {
     require(r.contains("label"), where, "has no 'label'");
     rule.label = label_from_name(r.at("label").get<std::string>(), where);
     require(rule.label != kBackground, where, "'background' is not a layer");
-    for (const char* key : {"node", "mesh", "material"}) {
+    const std::pair<const char*, std::string*> fields[] = {
+        {"node", &rule.node}, {"mesh", &rule.mesh}, {"material", &rule.material}};
+    for (const auto& [key, pattern] : fields) {
       if (!r.contains(key)) continue;
-      const std::string pattern = r.at(key).get<std::string>();
-      (std::string(key) == "node"   ? rule.node
-       : std::string(key) == "mesh" ? rule.mesh
-                                    : rule.material) = pattern;
-      rule.text += std::string(rule.text.empty() ? "" : ", ") + key + " " + pattern;
+      *pattern = r.at(key).get<std::string>();
+      rule.text += std::string(rule.text.empty() ? "" : ", ") + key + " " + *pattern;
     }
     require(!rule.text.empty(), where, "needs at least one of node, mesh, material");
     rules.push_back(rule);
