@@ -3,13 +3,13 @@
 #include <ATen/ATen.h>
 #include <torch/optim/adam.h>
 
-#include <chrono>
 #include <cmath>
 #include <cstdio>
 #include <limits>
 
 #include "dama/body/builtin.h"
 #include "dama/body/skeleton.h"
+#include "dama/core/clock.h"
 #include "dama/core/error.h"
 #include "dama/core/labels.h"
 #include "dama/core/log.h"
@@ -192,7 +192,7 @@ BodyFitReport fit_body(const body::BodyModel& model, const at::Tensor& vertices,
                        const at::Tensor& faces, const at::Tensor& face_labels,
                        const BodyFitOptions& o, const body::BodyParams* start) {
   require(o.iterations >= 0 && o.start_iterations >= 0, "body fit", "iterations must be >= 0");
-  const auto t0 = std::chrono::steady_clock::now();
+  const auto t0 = Clock::now();
   Target target{geometry::MeshDistance(vertices, faces), face_labels.to(at::kLong).contiguous(),
                 geometry::face_normals(vertices, faces).contiguous(), at::zeros({0, 3})};
   const at::Tensor skin_faces = (target.face_labels == kSkin).nonzero().view(-1);
@@ -265,7 +265,7 @@ BodyFitReport fit_body(const body::BodyModel& model, const at::Tensor& vertices,
   const int64_t n_under = under.sum().item<int64_t>();
   report.outside_percent =
       n_under == 0 ? 0 : 100.0 * (under & (h > 0.002)).sum().item<double>() / n_under;
-  report.seconds = std::chrono::duration<double>(std::chrono::steady_clock::now() - t0).count();
+  report.seconds = seconds_since(t0);
   std::string why;
   if (target.skin_points.size(0) == 0) why += "no skin part to fit to; ";
   if (report.skin_mean_mm > 15)

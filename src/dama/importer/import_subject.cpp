@@ -2,12 +2,12 @@
 
 #include <ATen/ATen.h>
 
-#include <chrono>
 #include <cmath>
 #include <optional>
 
 #include "dama/body/load.h"
 #include "dama/core/atomic_write.h"
+#include "dama/core/clock.h"
 #include "dama/core/error.h"
 #include "dama/core/json.h"
 #include "dama/core/labels.h"
@@ -24,11 +24,6 @@ namespace fs = std::filesystem;
 
 namespace dama::importer {
 namespace {
-
-using Clock = std::chrono::steady_clock;
-double seconds_since(Clock::time_point t) {
-  return std::chrono::duration<double>(Clock::now() - t).count();
-}
 
 constexpr int64_t kFitBodyFaces = 8000;  // built-in template while fitting (params carry over)
 constexpr double kCastDepth = 0.03;      // m behind each body face the label rays start

@@ -22,8 +22,8 @@ NLOHMANN_DEFINE_TYPE_NON_INTRUSIVE_WITH_DEFAULT(
     skin_under_garments, distance_on_surface, hair_priors, joint_rotations, joint_colors,
     optimise_opacity, initial_opacity)
 NLOHMANN_DEFINE_TYPE_NON_INTRUSIVE_WITH_DEFAULT(ReconConfig, preset, seed, resolution, subdivide,
-                                                builtin_faces, mean_param, method,
-                                                checkpoint_every, stage1, stage2, stage3)
+                                                builtin_faces, mean_param, method, checkpoint_every,
+                                                stage1, stage2, stage3)
 
 namespace {
 

@@ -4,10 +4,10 @@
 
 #include <algorithm>
 #include <array>
-#include <chrono>
 
 #include "dama/body/builtin.h"
 #include "dama/core/atomic_write.h"
+#include "dama/core/clock.h"
 #include "dama/core/error.h"
 #include "dama/core/json.h"
 #include "dama/core/labels.h"
@@ -24,11 +24,6 @@ namespace fs = std::filesystem;
 
 namespace dama::synth {
 namespace {
-
-using Clock = std::chrono::steady_clock;
-double seconds_since(Clock::time_point t) {
-  return std::chrono::duration<double>(Clock::now() - t).count();
-}
 
 Json rgb_json(const Rgb& c) {
   return Json::array({c[0], c[1], c[2]});
