@@ -84,6 +84,9 @@ void expect_no_penetration(const Pipeline& p) {
   for (const auto& [name, layer] : m.at("layers").items()) {
     EXPECT_EQ(layer.at("order_violation_percent").get<double>(), 0.0) << name;
     EXPECT_GT(layer.at("offset_error").at("measured").get<int64_t>(), 0) << name;
+    // Against the layer's part a view sees, as well as against the whole layer.
+    EXPECT_GT(layer.at("chamfer_visible").at("mean_mm").get<double>(), 0.0) << name;
+    EXPECT_GT(layer.at("chamfer").at("mean_mm").get<double>(), 0.0) << name;
   }
   // Garments start at the visual hull and end near their surface, not glued to the body.
   EXPECT_LT(m.at("garment_offset_error").at("median_abs_mm").get<double>(), 8.0);

@@ -406,6 +406,14 @@ TEST(SynthDataset, PassesValidationAndHoldsTheGroundTruth) {
   const io::MeshData full_samples = io::read_ply_mesh(dir / "gt/samples_full.ply");
   EXPECT_GT(full_samples.vertices.size(0), 500);
   EXPECT_LT(full_samples.vertices.size(0), 2000);  // hidden layers are not in the "scan"
+  // Each layer's seen part is a subset of its samples; the jacket hides most of the upper.
+  const io::MeshData seen_upper = io::read_ply_mesh(dir / "gt/visible_upper.ply");
+  const io::MeshData seen_outer = io::read_ply_mesh(dir / "gt/visible_outer.ply");
+  EXPECT_GT(seen_upper.vertices.size(0), 0);
+  EXPECT_LT(seen_upper.vertices.size(0), seen_outer.vertices.size(0));
+  EXPECT_LT(seen_outer.vertices.size(0), 2000);
+  const at::Tensor d = at::cdist(seen_upper.vertices, samples.vertices).amin(1);
+  EXPECT_LT(d.max().item<double>(), 1e-6);
   // The fitted body differs from the truth; the truth is in gt/.
   EXPECT_NE(read_bytes(dir / "body.npz"), read_bytes(dir / "gt/body.npz"));
 }

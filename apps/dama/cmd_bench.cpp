@@ -1,6 +1,6 @@
 // dama bench: synthesise subjects, reconstruct each with DAMA and its ablations, evaluate, and
-// write Markdown tables shaped like the paper's. Finished runs are not redone.
-#include <chrono>
+// write Markdown tables shaped like the paper's. Finished runs are not redone (--rescore
+// evaluates them again).
 #include <cmath>
 #include <cstdio>
 #include <filesystem>
@@ -11,6 +11,7 @@
 #include "command.h"
 #include "dama/avatar/layered_avatar.h"
 #include "dama/core/atomic_write.h"
+#include "dama/core/clock.h"
 #include "dama/core/error.h"
 #include "dama/core/json.h"
 #include "dama/core/labels.h"
@@ -30,6 +31,7 @@ struct Args {
   std::string out = "results";
   std::string variants = "dama,signed,free,no_label_smoothness,no_stage2,2dgs";
   double fit_noise = 1;  // × dama synth's default fitting noise (0: the exact body)
+  bool rescore = false;  // evaluate finished runs again (data re-synthesised: same bytes + new gt)
 };
 
 struct Variant {
@@ -113,16 +115,19 @@ const Variant& find_variant(const std::string& name) {
   throw dama::Error("--variants", "unknown variant '" + name + "'");
 }
 
-double seconds_since(std::chrono::steady_clock::time_point t) {
-  return std::chrono::duration<double>(std::chrono::steady_clock::now() - t).count();
+dama::Json evaluate_run(const fs::path& run, const fs::path& data) {
+  dama::eval::EvalOptions eo;
+  eo.offset_histogram_png = (run / "offset_error.png").string();
+  return dama::eval::to_json(dama::eval::evaluate(dama::avatar::load_avatar(run), data, eo));
 }
 
 // Synthesises (if needed), reconstructs (if needed, resuming) and evaluates one run; returns
-// {metrics, summary, wall seconds}.
-dama::Json run_one(const Args& a, int subject, const Variant& v) {
+// {metrics, summary, wall seconds}. With --rescore a finished run is evaluated again and keeps
+// its reconstruction time.
+dama::Json run_one(const Args& a, int subject, const Variant& v, bool synthesise) {
   const std::string tag = "subject_" + std::to_string(subject);
   const fs::path data = fs::path(a.out) / "data" / tag;
-  if (!fs::exists(data / "synth.json")) {
+  if (synthesise || !fs::exists(data / "synth.json")) {
     dama::synth::SynthOptions s;
     s.subject = subject;
     s.resolution = a.res;
@@ -134,9 +139,16 @@ dama::Json run_one(const Args& a, int subject, const Variant& v) {
   }
   const fs::path run = fs::path(a.out) / "runs" / tag / v.name;
   const fs::path record = run / "bench.json";
-  if (fs::exists(record)) return dama::read_json(record);
+  if (fs::exists(record)) {
+    dama::Json j = dama::read_json(record);
+    if (!a.rescore) return j;
+    dama::log_info("bench: re-evaluating subject ", subject, ", ", v.description);
+    j["metrics"] = evaluate_run(run, data);
+    dama::write_json(record, j);
+    return j;
+  }
   dama::log_info("bench: subject ", subject, ", ", v.description);
-  const auto start = std::chrono::steady_clock::now();
+  const auto start = dama::Clock::now();
   dama::recon::ReconstructOptions o;
   o.data = data;
   o.out = run;
@@ -144,14 +156,11 @@ dama::Json run_one(const Args& a, int subject, const Variant& v) {
   v.apply(o.config);
   o.resume = fs::exists(run / "config.json");
   dama::recon::reconstruct(o);
-  const double wall = seconds_since(start);
-  dama::eval::EvalOptions eo;
-  eo.offset_histogram_png = (run / "offset_error.png").string();
-  const dama::eval::EvalResult m = dama::eval::evaluate(dama::avatar::load_avatar(run), data, eo);
+  const double wall = dama::seconds_since(start);
   const dama::Json j = {{"subject", subject},
                         {"variant", v.name},
                         {"reconstruct_seconds", wall},
-                        {"metrics", dama::eval::to_json(m)},
+                        {"metrics", evaluate_run(run, data)},
                         {"summary", dama::read_json(run / "summary.json")}};
   dama::write_json(record, j);
   return j;
@@ -229,8 +238,10 @@ std::string tables(const Args& a, const std::vector<int>& subjects, const Runs& 
                   {"/metrics/penetration_exact/rate_percent", 2},
                   {"/reconstruct_seconds", 0}});
     md << "\n";
-    md << "## Table 2: per layer (DAMA)\n\n| layer | CD (mm) ↓ | offset error, median (mm) ↓ | "
-          "90th percentile (mm) ↓ | subjects with it |\n| --- | ---: | ---: | ---: | ---: |\n";
+    md << "## Table 2: per layer (DAMA)\n\nCD against the whole true layer, and against its part "
+          "a view sees (as a scan holds it: a garment's part under another one is not in it).\n\n"
+          "| layer | CD (mm) ↓ | CD, seen part (mm) ↓ | offset error, median (mm) ↓ | 90th "
+          "percentile (mm) ↓ | subjects with it |\n| --- | ---: | ---: | ---: | ---: | ---: |\n";
     for (int label : dama::default_layer_order()) {
       const std::string name = dama::label_name(label);
       int n = 0;
@@ -239,6 +250,7 @@ std::string tables(const Args& a, const std::vector<int>& subjects, const Runs& 
       if (n == 0) continue;
       md << "| " << name << " | "
          << cell(mean_of(*r, "/metrics/layers/" + name + "/chamfer/mean_mm"), 2) << " | "
+         << cell(mean_of(*r, "/metrics/layers/" + name + "/chamfer_visible/mean_mm"), 2) << " | "
          << cell(mean_of(*r, "/metrics/layers/" + name + "/offset_error/median_abs_mm"), 2) << " | "
          << cell(mean_of(*r, "/metrics/layers/" + name + "/offset_error/p90_abs_mm"), 2) << " | "
          << n << " |\n";
@@ -305,7 +317,11 @@ void run(const Args& a) {
   for (const auto& name : split(a.variants, ',')) variants.push_back(&find_variant(name));
   Runs runs;
   for (int s : subjects) {
-    for (const Variant* v : variants) runs[v->name].push_back(run_one(a, s, *v));
+    bool synthesise = a.rescore;  // once per subject
+    for (const Variant* v : variants) {
+      runs[v->name].push_back(run_one(a, s, *v, synthesise));
+      synthesise = false;
+    }
   }
   const std::string md = tables(a, subjects, runs);
   dama::write_file_atomic(fs::path(a.out) / "tables.md", md);
@@ -323,6 +339,10 @@ void setup(CLI::App& cmd) {
                  "body-fit noise of the synthesised data, × dama synth's default (default 1; 0: "
                  "exact fit)")
       ->check(CLI::NonNegativeNumber);
+  cmd.add_flag("--rescore", a->rescore,
+               "evaluate finished runs again with this version's metrics (the data is "
+               "synthesised again first: the same files byte for byte, plus any ground truth "
+               "this version adds); their reconstruction times are kept");
   cmd.add_option(
       "--variants", a->variants,
       "comma-separated: dama, signed, free, no_label_smoothness, no_stage2, 2dgs, "

@@ -48,9 +48,10 @@ class Lpips {
   torch::jit::script::Module module_;
 };
 
-// (N,3) points of a ground-truth sample cloud, or nullopt when the file is absent.
-std::optional<at::Tensor> gt_points(const fs::path& data, const std::string& name) {
-  const fs::path path = data / "gt" / ("samples_" + name + ".ply");
+// (N,3) points of gt/<prefix>_<name>.ply, or nullopt when the file is absent.
+std::optional<at::Tensor> gt_points(const fs::path& data, const std::string& name,
+                                    const std::string& prefix = "samples") {
+  const fs::path path = data / "gt" / (prefix + "_" + name + ".ply");
   if (!fs::exists(path)) return std::nullopt;
   return io::read_ply_mesh(path).vertices;
 }
@@ -201,9 +202,11 @@ EvalResult evaluate(const avatar::LayeredAvatar& avatar, const fs::path& data,
     LayerMetrics& m = r.layers[layer.name];
     m.gaussians = layer.gaussians.size();
     m.order_violation_percent = order[i].height_violation_percent;
-    if (const auto gt = gt_points(data, label_name(layer.label))) {
-      if (seen_means[i].size(0) > 0) m.chamfer = chamfer(*gt, seen_means[i]);
-    }
+    if (seen_means[i].size(0) == 0) continue;
+    const std::string name = label_name(layer.label);
+    if (const auto gt = gt_points(data, name)) m.chamfer = chamfer(*gt, seen_means[i]);
+    if (const auto gt = gt_points(data, name, "visible"); gt && gt->size(0) > 0)
+      m.chamfer_visible = chamfer(*gt, seen_means[i]);
   }
   add_offset_errors(avatar, posed.surface, data, r);
   add_face_label_scores(avatar, rig, data, r);
@@ -256,6 +259,7 @@ Json to_json(const EvalResult& r) {
   for (const auto& [name, m] : r.layers) {
     layers[name] = {{"gaussians", m.gaussians},
                     {"chamfer", chamfer_json(m.chamfer)},
+                    {"chamfer_visible", chamfer_json(m.chamfer_visible)},
                     {"order_violation_percent", m.order_violation_percent},
                     {"offset_error", offset_json(m.offset)}};
   }
@@ -305,12 +309,14 @@ std::string to_markdown(const EvalResult& r) {
         << " %); PSNR outside that band " << fmt(r.silhouette->psnr_outside_band(), 2)
         << " dB.\n\n";
   }
-  out << "| layer | Gaussians | CD (mm) ↓ | below a lower layer (%) ↓ | offset error median / p90 "
+  out << "| layer | Gaussians | CD (mm) ↓ | CD, seen part (mm) ↓ | below a lower layer (%) ↓ | "
+         "offset error median / p90 "
          "(mm) ↓ | height / true height, median (mm) |\n| --- | ---: | ---: | ---: | ---: | ---: "
-         "|\n";
+         "| ---: |\n";
   for (const auto& [name, m] : r.layers) {
     out << "| " << name << " | " << m.gaussians << " | "
         << (m.chamfer ? fmt(m.chamfer->mean_mm, 2) : std::string("n/a")) << " | "
+        << (m.chamfer_visible ? fmt(m.chamfer_visible->mean_mm, 2) : std::string("n/a")) << " | "
         << fmt(m.order_violation_percent, 2) << " | "
         << (m.offset && m.offset->measured > 0
                 ? fmt(m.offset->median_abs_mm, 2) + " / " + fmt(m.offset->p90_abs_mm, 2)

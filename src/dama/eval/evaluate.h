@@ -23,9 +23,12 @@ struct EvalOptions {
 };
 
 struct LayerMetrics {
-  std::optional<ChamferResult> chamfer;  // vs gt/samples_<label>.ply when present
-  double order_violation_percent = 0;    // Gaussians below a lower layer's on the same face
-  std::optional<OffsetError> offset;     // vs gt/<label>.ply when present
+  std::optional<ChamferResult> chamfer;  // vs gt/samples_<label>.ply (the whole layer)
+  // vs gt/visible_<label>.ply: the part of the layer a view sees, as a scan of the dressed
+  // subject holds it (a garment's part under another one is in `chamfer` only).
+  std::optional<ChamferResult> chamfer_visible;
+  double order_violation_percent = 0;  // Gaussians below a lower layer's on the same face
+  std::optional<OffsetError> offset;   // vs gt/<label>.ply when present
   std::int64_t gaussians = 0;
 };
 

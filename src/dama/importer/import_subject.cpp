@@ -273,8 +273,14 @@ ImportReport import_into(const ImportOptions& o, const fs::path& out) {
     const synth::ColoredMesh part = submesh(mesh, keep);
     const std::string name = label_name(label);
     synth::write_colored_mesh(out / "gt" / (name + ".ply"), part);
-    synth::write_samples(out / "gt" / ("samples_" + name + ".ply"),
-                         synth::sample_surface(part, o.samples, seed + 17 * label));
+    const synth::SurfaceSamples s = synth::sample_surface(part, o.samples, seed + 17 * label);
+    synth::write_samples(out / "gt" / ("samples_" + name + ".ply"), s);
+    const at::Tensor kept = keep.nonzero().view(-1).contiguous();  // the part's faces in the mesh
+    const std::vector<int64_t> ids(kept.data_ptr<int64_t>(),
+                                   kept.data_ptr<int64_t>() + kept.numel());
+    synth::write_samples(
+        out / "gt" / ("visible_" + name + ".ply"),
+        synth::select_samples(s, synth::visible_samples(s, ids, views.cameras, views.images)));
   }
   const synth::ColoredMesh full{{mesh.vertices, mesh.faces}, mesh.colors};
   synth::write_colored_mesh(out / "gt" / "full.ply", full);

@@ -4,7 +4,8 @@
 //   scene.json, images/<view>.png (RGBA on white), masks/<view>.png, body.npz (the fit),
 //   fit.json (the fit's figures), fit.png (the fitted body over the subject, front and side),
 //   import.json (source, units and axes, the part table, the applied transform),
-//   gt/<label>.ply and gt/samples_<label>.ply per label (skin: only the faces a view sees),
+//   gt/<label>.ply, gt/samples_<label>.ply and gt/visible_<label>.ply (the samples a view
+//   sees) per label (skin: only the faces a view sees),
 //   gt/full.ply and gt/samples_full.ply (samples seen by a view), gt/face_labels.npy (the
 //   outermost label above each face of the body template, cast along the fitted body's normals).
 // The same rig and renderer as `dama synth` (lighting fixed in world space, RGB supersampled).

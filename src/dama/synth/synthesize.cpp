@@ -187,19 +187,28 @@ SynthReport synthesize_into(const SynthOptions& o, const fs::path& out) {
   }
   io::write_npy(out / "gt" / "face_labels.npy", body_face_labels(avatar, surface.faces.size(0)));
   const std::uint64_t sample_seed = o.seed * 1000003ull + static_cast<std::uint64_t>(subject.id);
-  for (std::size_t i = 0; i < avatar.garments.size(); ++i) {
-    const GarmentMesh& g = avatar.garments[i];
-    const std::string name = label_name(g.label());
-    const ColoredMesh cm{g.mesh, avatar.garment_colors[i]};
-    write_colored_mesh(out / "gt" / (name + ".ply"), cm);
-    write_samples(out / "gt" / ("samples_" + name + ".ply"),
-                  sample_surface(cm, o.samples, sample_seed + 17 * (i + 1)));
-  }
-  const ColoredMesh skin = skin_surface(avatar);
-  write_colored_mesh(out / "gt" / "skin.ply", skin);
-  write_samples(out / "gt" / "samples_skin.ply", sample_surface(skin, o.samples, sample_seed + 5));
   std::vector<int64_t> render_face;
   const ColoredMesh full = full_surface(avatar, &render_face);
+  // Each layer's samples, and the part of them a view sees (a scan's view of that layer).
+  auto write_layer = [&](const std::string& name, const ColoredMesh& cm, std::uint64_t seed,
+                         int64_t first_face) {
+    write_colored_mesh(out / "gt" / (name + ".ply"), cm);
+    const SurfaceSamples s = sample_surface(cm, o.samples, seed);
+    write_samples(out / "gt" / ("samples_" + name + ".ply"), s);
+    const std::vector<int64_t> ids(render_face.begin() + first_face,
+                                   render_face.begin() + first_face + cm.mesh.num_faces());
+    write_samples(out / "gt" / ("visible_" + name + ".ply"),
+                  select_samples(s, visible_samples(s, ids, cameras, images)));
+  };
+  const ColoredMesh skin = skin_surface(avatar);
+  int64_t first_face = skin.mesh.num_faces();  // full_surface: the skin's faces, then garments
+  for (std::size_t i = 0; i < avatar.garments.size(); ++i) {
+    const GarmentMesh& g = avatar.garments[i];
+    write_layer(label_name(g.label()), {g.mesh, avatar.garment_colors[i]},
+                sample_seed + 17 * (i + 1), first_face);
+    first_face += g.mesh.num_faces();
+  }
+  write_layer("skin", skin, sample_seed + 5, 0);
   write_colored_mesh(out / "gt" / "full.ply", full);
   const SurfaceSamples all = sample_surface(full, o.samples, sample_seed + 3);
   write_samples(out / "gt" / "samples_full.ply",
