@@ -16,6 +16,7 @@ from ._dama import (  # noqa: F401
     DatasetView,
     Error,
     evaluate,
+    import_subject,
     look_at,
     rasterize,
     set_log_level,
@@ -30,6 +31,6 @@ from ._dama import (  # noqa: F401
 
 __all__ = [
     "Avatar", "Body", "Camera", "Dataset", "DatasetView", "Error", "NUM_SUBJECTS", "evaluate",
-    "look_at", "rasterize", "read_body_params", "read_dataset", "read_image", "reconstruct",
+    "import_subject", "look_at", "rasterize", "read_body_params", "read_dataset", "read_image", "reconstruct",
     "set_log_level", "synth", "write_body_params", "write_png",
 ]

@@ -1,4 +1,5 @@
-// dama.Camera, dama.rasterize, dama.read_dataset, dama.Body, dama.synth and the image helpers.
+// dama.Camera, dama.rasterize, dama.read_dataset, dama.Body, dama.synth, dama.import_subject and
+// the image helpers.
 #include <pybind11/stl.h>
 #include <pybind11/stl/filesystem.h>
 
@@ -10,6 +11,7 @@
 #include "dama/body/load.h"
 #include "dama/core/error.h"
 #include "dama/core/log.h"
+#include "dama/importer/import_subject.h"
 #include "dama/io/dataset.h"
 #include "dama/io/image.h"
 #include "dama/render/rasterize.h"
@@ -267,6 +269,56 @@ void bind_synth(py::module_& m) {
   m.attr("NUM_SUBJECTS") = synth::kNumSubjects;
 }
 
+void bind_import(py::module_& m) {
+  m.def(
+      "import_subject",
+      [](const std::filesystem::path& mesh, const std::filesystem::path& out,
+         const std::string& parts, const std::vector<std::string>& ignore, const std::string& body,
+         const std::string& model_path, const std::string& gender, const std::string& body_params,
+         int fit_iterations, const std::string& up, double scale, int res, int train_views,
+         int test_views, int supersample, std::int64_t samples, std::int64_t body_faces,
+         std::uint64_t seed, bool overwrite) {
+        importer::ImportOptions o;
+        o.mesh = mesh;
+        o.labels.map = parts;
+        o.labels.ignore = ignore;
+        o.body_model = body;
+        o.model_path = model_path;
+        o.gender = gender;
+        o.body_params = body_params;
+        o.fit.iterations = fit_iterations;
+        o.fit.seed = seed;
+        o.placement.up = up;
+        o.placement.scale = scale;
+        o.resolution = res;
+        o.rig.train_views = train_views;
+        o.rig.test_views = test_views;
+        o.supersample = supersample;
+        o.samples = samples;
+        o.body_faces = body_faces;
+        o.overwrite = overwrite;
+        importer::ImportReport r;
+        {
+          py::gil_scoped_release release;
+          r = importer::import_subject(o, out);
+        }
+        return py::dict("parts"_a = r.parts, "faces"_a = r.faces, "vertices"_a = r.vertices,
+                        "part_table"_a = r.labels.table(), "scale"_a = r.placement.scale,
+                        "scale_reason"_a = r.placement.scale_reason,
+                        "height_m"_a = r.placement.height_m, "fit_start"_a = r.fit.start,
+                        "fit_skin_mean_mm"_a = r.fit.skin_mean_mm,
+                        "fit_skin_p95_mm"_a = r.fit.skin_p95_mm, "fit_verdict"_a = r.fit.verdict,
+                        "fit_poor"_a = r.fit.poor, "body_params"_a = to_dict(r.fit.params),
+                        "warnings"_a = r.warnings);
+      },
+      "Turns a part-labelled clothed mesh into a dataset with a fitted body (dama import)",
+      "mesh"_a, "out"_a, "parts"_a = "", "ignore"_a = std::vector<std::string>{},
+      "body"_a = "builtin", "model_path"_a = "", "gender"_a = "neutral", "body_params"_a = "",
+      "fit_iterations"_a = 300, "up"_a = "y", "scale"_a = 0.0, "res"_a = 512, "train_views"_a = 20,
+      "test_views"_a = 12, "supersample"_a = 3, "samples"_a = 100000, "body_faces"_a = 30000,
+      "seed"_a = 0, "overwrite"_a = false);
+}
+
 void bind_images(py::module_& m) {
   m.def("read_image", &io::read_image, "PNG or JPEG → (H,W,C) float32 in [0,1]", "path"_a);
   m.def("write_png", &io::write_png, "(H,W,C) float32 in [0,1] (or uint8) → PNG", "path"_a,
@@ -283,6 +335,7 @@ void bind_core(py::module_& m) {
   bind_dataset(m);
   bind_body(m);
   bind_synth(m);
+  bind_import(m);
   bind_images(m);
 }
 

@@ -304,6 +304,10 @@ ImportReport import_subject(const ImportOptions& o, const fs::path& out) {
   require(o.resolution >= 16 && o.resolution <= 8192, "--res", "resolution must be in 16..8192");
   require(o.supersample >= 1 && o.supersample <= 8, "--supersample", "must be in 1..8");
   require(o.samples >= 0 && o.samples <= 10000000, "--samples", "must be in 0..10000000");
+  require(o.fit.iterations >= 0 && o.fit.iterations <= 100000, "--fit-iterations",
+          "must be in 0..100000");
+  require(o.body_faces >= 1000 && o.body_faces <= 1000000, "--body-faces",
+          "must be in 1000..1000000");
   require(o.body_model == "builtin" || o.body_model == "smplx", "--body",
           "must be builtin or smplx, got '" + o.body_model + "'");
   require(o.body_model != "smplx" || !o.model_path.empty(), "--model-path",

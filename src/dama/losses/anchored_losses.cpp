@@ -30,4 +30,8 @@ at::Tensor thin_scale(const at::Tensor& log_scale, double thickness) {
   return (at::exp(log_scale) - thickness).abs().mean();
 }
 
+at::Tensor thin_scale_cap(const at::Tensor& log_scale, double thickness) {
+  return (at::exp(log_scale) - thickness).clamp_min(0).mean();
+}
+
 }  // namespace dama::losses

@@ -21,5 +21,7 @@ at::Tensor rotation_prior(const at::Tensor& rot_rel);
 
 // Garments (the authors' choice): mean |s − thickness| over both surfel axes. log_scale: (N,2).
 at::Tensor thin_scale(const at::Tensor& log_scale, double thickness);
+// Its one-sided form: mean max(0, s − thickness); smaller surfels cost nothing. log_scale: (N,2).
+at::Tensor thin_scale_cap(const at::Tensor& log_scale, double thickness);
 
 }  // namespace dama::losses

@@ -16,11 +16,11 @@ NLOHMANN_DEFINE_TYPE_NON_INTRUSIVE_WITH_DEFAULT(
 NLOHMANN_DEFINE_TYPE_NON_INTRUSIVE_WITH_DEFAULT(Stage2Config, enabled, area_threshold)
 NLOHMANN_DEFINE_TYPE_NON_INTRUSIVE_WITH_DEFAULT(
     Stage3Config, iterations_per_layer, joint_iterations, copies_garment, copies_skin, lambda_color,
-    lambda_mask, lambda_aniso, lambda_thin, thin_scale, lambda_normal, lambda_distance,
+    lambda_mask, lambda_aniso, lambda_thin, thin_scale, thin_scale_cap, lambda_normal, lambda_distance,
     lambda_rotation, lr_position, lr_color, lr_scale, lr_rotation, lr_opacity, decay_position,
     init_offsets_from_hull, hull_fraction, hull_max_height, init_color_from_images,
     skin_under_garments, distance_on_surface, hair_priors, joint_rotations, joint_colors,
-    optimise_opacity, initial_opacity)
+    joint_scales, optimise_opacity, initial_opacity)
 NLOHMANN_DEFINE_TYPE_NON_INTRUSIVE_WITH_DEFAULT(ReconConfig, preset, seed, resolution, subdivide,
                                                 builtin_faces, mean_param, method, checkpoint_every,
                                                 stage1, stage2, stage3)

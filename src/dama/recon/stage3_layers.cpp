@@ -151,6 +151,16 @@ struct LayerState {
   model::AnchoredGaussians g;
 };
 
+// Garments: thin surfels of the configured size; skin and hair: round ones.
+at::Tensor scale_loss(const Stage3Config& cfg, const LayerState& layer) {
+  const auto& log_scale = layer.g.log_scale;
+  if (is_garment(layer.label)) {
+    return cfg.lambda_thin * (cfg.thin_scale_cap ? losses::thin_scale_cap(log_scale, cfg.thin_scale)
+                                                 : losses::thin_scale(log_scale, cfg.thin_scale));
+  }
+  return cfg.lambda_aniso * losses::anisotropy_loss(at::exp(log_scale), 1.0);
+}
+
 void fit_one_layer(const StageContext& ctx, const Stage3Config& cfg, LayerState& layer,
                    const std::vector<const model::AnchoredGaussians*>& others) {
   auto& g = layer.g;
@@ -192,9 +202,7 @@ void fit_one_layer(const StageContext& ctx, const Stage3Config& cfg, LayerState&
         at::where(in_layer, on_background(view, bg), bg.view({1, 1, 3}).expand_as(view.rgb));
     const auto l_c = (r.features.slice(2, 0, 3) - target_rgb).abs().mean();
     const auto l_m = (r.features.slice(2, 3, 4) - in_layer * coverage(view)).abs().mean();
-    const auto l_s = is_garment(layer.label)
-                         ? cfg.lambda_thin * losses::thin_scale(g.log_scale, cfg.thin_scale)
-                         : cfg.lambda_aniso * losses::anisotropy_loss(at::exp(g.log_scale), 1.0);
+    const auto l_s = scale_loss(cfg, layer);
     auto loss = cfg.lambda_color * l_c + cfg.lambda_mask * l_m + l_s +
                 cfg.lambda_normal * depth_normal_loss(r, view.camera);
     if (priors) {
@@ -236,6 +244,14 @@ void refine_jointly(const StageContext& ctx, const Stage3Config& cfg,
     for (auto& l : layers)
       groups.push_back({label_name(l.label) + "_color", &l.g.features, cfg.lr_color, true});
   }
+  if (cfg.joint_scales) {
+    for (auto& l : layers) {
+      const std::string prefix = label_name(l.label) + "_";
+      groups.push_back({prefix + "log_scale", &l.g.log_scale, cfg.lr_scale});
+      if (cfg.optimise_opacity)
+        groups.push_back({prefix + "opacity", &l.g.opacity_logit, cfg.lr_opacity});
+    }
+  }
   if (ctx.checkpoints->restore_finished("stage3_joint", named_tensors(groups))) return;
   StageOptimizer opt(groups, cfg.joint_iterations);
   const int start = ctx.checkpoints->restore("stage3_joint", opt);
@@ -267,7 +283,10 @@ void refine_jointly(const StageContext& ctx, const Stage3Config& cfg,
     const auto target_labels =
         at::one_hot(covered_labels(view), kNumLabels).slice(2, 1).to(at::kFloat) * coverage(view);
     const auto l_m = (r.features.slice(2, 3) - target_labels).abs().mean();
-    const auto loss = cfg.lambda_color * l_c + cfg.lambda_mask * l_m;
+    auto loss = cfg.lambda_color * l_c + cfg.lambda_mask * l_m;
+    if (cfg.joint_scales) {
+      for (const auto& l : layers) loss = loss + scale_loss(cfg, l);
+    }
     opt.zero_grad();
     loss.backward();
     opt.step(it);
