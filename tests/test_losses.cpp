@@ -7,6 +7,7 @@
 
 #include "dama/core/error.h"
 #include "dama/geometry/camera.h"
+#include "dama/losses/anchored_losses.h"
 #include "dama/losses/depth_normal.h"
 #include "dama/losses/image_losses.h"
 #include "dama/losses/regularisers.h"
@@ -193,6 +194,21 @@ TEST(AnisotropyLoss, PenalisesRatiosAboveTheLimit) {
   const Tensor degenerate = at::tensor({0.0f, 1.0f}).view({1, 2});
   EXPECT_TRUE(std::isfinite(dama::losses::anisotropy_loss(degenerate).item<float>()));
   EXPECT_DAMA_ERROR(dama::losses::anisotropy_loss(at::zeros({3})), "scales");
+}
+
+TEST(ThinScaleLoss, TwoSidedPullsToTheThicknessTheCapOnlyFromAbove) {
+  // Scales 1, 4 mm and 2, 8 mm against a 3 mm thickness: |s − t| = 2, 1, 1, 5; above it 0, 1, 0, 5.
+  const Tensor log_scale =
+      at::log(at::tensor({0.001, 0.004, 0.002, 0.008}, at::kDouble)).view({2, 2});
+  EXPECT_NEAR(dama::losses::thin_scale(log_scale, 0.003).item<double>(), 0.00225, 1e-12);
+  EXPECT_NEAR(dama::losses::thin_scale_cap(log_scale, 0.003).item<double>(), 0.0015, 1e-12);
+  EXPECT_NEAR(dama::losses::thin_scale_cap(log_scale, 0.01).item<double>(), 0.0, 1e-15);
+  const Tensor away =
+      at::log(at::tensor({0.0011, 0.0042, 0.0019, 0.0083}, at::kDouble)).view({2, 2});
+  for (auto f : {&dama::losses::thin_scale, &dama::losses::thin_scale_cap}) {
+    expect_gradient_matches_fd([f](const Tensor& x) { return f(x, 0.003); }, away, 1e-6,
+                               "log-scales");
+  }
 }
 
 TEST(Ssim, IsOneForIdenticalImagesAndDropsWithNoise) {

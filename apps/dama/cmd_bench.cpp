@@ -69,11 +69,16 @@ const std::vector<Variant>& all_variants() {
        [](dama::recon::ReconConfig& c) { c.stage3.joint_rotations = false; }},
       {"joint_no_colors", "joint step without colours",
        [](dama::recon::ReconConfig& c) { c.stage3.joint_colors = false; }},
+      {"joint_no_scales", "joint step without scales and opacities",
+       [](dama::recon::ReconConfig& c) { c.stage3.joint_scales = false; }},
+      {"thin_exact", "garment scales pulled to the thin scale from both sides",
+       [](dama::recon::ReconConfig& c) { c.stage3.thin_scale_cap = false; }},
       {"previous_recipe", "all of the above (the previous stage 3)",
        [](dama::recon::ReconConfig& c) {
          auto& s = c.stage3;
          s.init_offsets_from_hull = s.init_color_from_images = s.skin_under_garments = false;
          s.distance_on_surface = s.joint_rotations = s.joint_colors = false;
+         s.joint_scales = s.thin_scale_cap = false;
          s.decay_position = s.hair_priors = true;
        }},
   };
@@ -279,18 +284,18 @@ std::string tables(const Args& a, const std::vector<int>& subjects, const Runs& 
   md << "\n## Table 5: stage-3 recipe ablation\n\n| variant | PSNR ↑ | SSIM ↑ | mIoU ↑ | garment "
         "offset error, median (mm) ↓ | 90th percentile (mm) ↓ | CD (mm) ↓ | PR (%) ↓ | reconstruct "
         "(s) |\n| --- | ---: | ---: | ---: | ---: | ---: | ---: | ---: | ---: |\n";
-  variant_rows(
-      md, runs,
-      {"dama", "no_hull", "decay_position", "grey_init", "no_skin_under", "distance_on_mean",
-       "hair_priors", "joint_no_rotations", "joint_no_colors", "previous_recipe"},
-      {{"/metrics/psnr", 2},
-       {"/metrics/ssim", 4},
-       {"/metrics/miou", 4},
-       {"/metrics/garment_offset_error/median_abs_mm", 2},
-       {"/metrics/garment_offset_error/p90_abs_mm", 2},
-       {"/metrics/chamfer/mean_mm", 2},
-       {"/metrics/penetration_paper/rate_percent", 2},
-       {"/reconstruct_seconds", 0}});
+  variant_rows(md, runs,
+               {"dama", "no_hull", "decay_position", "grey_init", "no_skin_under",
+                "distance_on_mean", "hair_priors", "joint_no_rotations", "joint_no_colors",
+                "joint_no_scales", "thin_exact", "previous_recipe"},
+               {{"/metrics/psnr", 2},
+                {"/metrics/ssim", 4},
+                {"/metrics/miou", 4},
+                {"/metrics/garment_offset_error/median_abs_mm", 2},
+                {"/metrics/garment_offset_error/p90_abs_mm", 2},
+                {"/metrics/chamfer/mean_mm", 2},
+                {"/metrics/penetration_paper/rate_percent", 2},
+                {"/reconstruct_seconds", 0}});
   md << "\n## Table 6: body-fit refinement\n\n| variant | joint error, given (mm) ↓ | refined (mm) "
         "↓ | vertex error, given (mm) ↓ | refined (mm) ↓ | PSNR ↑ | mIoU ↑ | CD (mm) ↓ | PR (%) ↓ "
         "| "
@@ -348,7 +353,7 @@ void setup(CLI::App& cmd) {
       "comma-separated: dama, signed, free, no_label_smoothness, no_stage2, 2dgs, "
       "no_body_refinement, and the stage-3 recipe ablations no_hull, decay_position, grey_init, "
       "no_skin_under, distance_on_mean, hair_priors, joint_no_rotations, joint_no_colors, "
-      "previous_recipe "
+      "joint_no_scales, thin_exact, previous_recipe "
       "(default: the first six)");
   cmd.callback([a] { run(*a); });
 }

@@ -16,9 +16,9 @@ NLOHMANN_DEFINE_TYPE_NON_INTRUSIVE_WITH_DEFAULT(
 NLOHMANN_DEFINE_TYPE_NON_INTRUSIVE_WITH_DEFAULT(Stage2Config, enabled, area_threshold)
 NLOHMANN_DEFINE_TYPE_NON_INTRUSIVE_WITH_DEFAULT(
     Stage3Config, iterations_per_layer, joint_iterations, copies_garment, copies_skin, lambda_color,
-    lambda_mask, lambda_aniso, lambda_thin, thin_scale, thin_scale_cap, lambda_normal, lambda_distance,
-    lambda_rotation, lr_position, lr_color, lr_scale, lr_rotation, lr_opacity, decay_position,
-    init_offsets_from_hull, hull_fraction, hull_max_height, init_color_from_images,
+    lambda_mask, lambda_aniso, lambda_thin, thin_scale, thin_scale_cap, lambda_normal,
+    lambda_distance, lambda_rotation, lr_position, lr_color, lr_scale, lr_rotation, lr_opacity,
+    decay_position, init_offsets_from_hull, hull_fraction, hull_max_height, init_color_from_images,
     skin_under_garments, distance_on_surface, hair_priors, joint_rotations, joint_colors,
     joint_scales, optimise_opacity, initial_opacity)
 NLOHMANN_DEFINE_TYPE_NON_INTRUSIVE_WITH_DEFAULT(ReconConfig, preset, seed, resolution, subdivide,
@@ -68,13 +68,16 @@ ReconConfig preset_config(const std::string& name) {
     c.checkpoint_every = 200;
     c.stage1.iterations = 600;
     scale_logit_rate(c.stage1);
+    // The colour rate of 300-step layers (the paper's travel over 300 steps), measured with
+    // shorter layer steps and a longer joint step, where the colours go on at a decaying rate.
     c.stage3.iterations_per_layer = 300;
-    c.stage3.joint_iterations = 200;
+    scale_color_rate(c.stage3);
+    c.stage3.iterations_per_layer = 200;
+    c.stage3.joint_iterations = 600;
     c.stage3.copies_garment = 3;
     // Garment surfels of ~0.75 px (8 mm pixels at 256² and a 2.2 m rig): anti-aliased, thinner
     // ones are drawn translucent (docs/reconstruction.md).
     c.stage3.thin_scale = 0.006;
-    scale_color_rate(c.stage3);
     return c;
   }
   if (name == "test") {

@@ -55,7 +55,7 @@ struct Stage3Config {  // per-layer geometry + appearance, then joint refinement
   double lambda_aniso = 10.0;  // skin/hair: relu(max s / min s − 1)
   double lambda_thin = 1e4;    // garments: |s − thin_scale| (authors' choice)
   double thin_scale = 0.002;
-  bool thin_scale_cap = false;  // penalise garment surfels larger than thin_scale only
+  bool thin_scale_cap = true;  // garment scales above thin_scale penalised only (authors: both)
   double lambda_normal = 0.1;
   double lambda_distance = 1.0;    // L_d: canonical distance of μ to its face centre
   double lambda_rotation = 100.0;  // L_r: 1 − ⟨q, q_face⟩ in the canonical pose
@@ -75,7 +75,7 @@ struct Stage3Config {  // per-layer geometry + appearance, then joint refinement
   bool hair_priors = false;            // L_d and L_r for hair too (authors: no)
   bool joint_rotations = true;         // the joint step also optimises rotations (authors: yes)
   bool joint_colors = true;            // … and every fitted layer's colours (authors: no)
-  bool joint_scales = false;           // … and every fitted layer's scales and opacities
+  bool joint_scales = true;            // … and every fitted layer's scales and opacities
   bool optimise_opacity = true;    // per-layer opacities (authors: fixed 0.999); soft silhouettes
   double initial_opacity = 0.999;  // of every fitted layer's Gaussians
 };
