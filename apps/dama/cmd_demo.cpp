@@ -1,13 +1,13 @@
 // dama demo: synthesise the default subject, reconstruct it (fast preset), evaluate it against
 // the ground truth and write a self-contained report.html. Each step is skipped when its output
 // is already complete, so an interrupted demo continues where it stopped.
-#include <chrono>
 #include <cstdio>
 #include <filesystem>
 #include <memory>
 
 #include "command.h"
 #include "dama/avatar/layered_avatar.h"
+#include "dama/core/clock.h"
 #include "dama/core/json.h"
 #include "dama/core/log.h"
 #include "dama/eval/evaluate.h"
@@ -26,10 +26,6 @@ struct Args {
   int subject = 0;
   int res = 256;
 };
-
-double seconds_since(std::chrono::steady_clock::time_point t) {
-  return std::chrono::duration<double>(std::chrono::steady_clock::now() - t).count();
-}
 
 void synthesise_data(const Args& a, const fs::path& data) {
   if (fs::exists(data / "synth.json")) {
@@ -80,7 +76,7 @@ std::vector<dama::eval::ReportView> report_views(const fs::path& data, const fs:
 }
 
 void run(const Args& a) {
-  const auto start = std::chrono::steady_clock::now();
+  const auto start = dama::Clock::now();
   const fs::path out = a.out, data = out / "data", avatar_dir = out / "avatar",
                  renders = out / "eval_renders";
   synthesise_data(a, data);
@@ -105,7 +101,7 @@ void run(const Args& a) {
   std::fputs(dama::eval::to_markdown(metrics).c_str(), stdout);
   std::printf("\ndataset   %s\navatar    %s\nmetrics   %s\nreport    %s\n(%.0f s)\n", data.c_str(),
               avatar_dir.c_str(), (out / "metrics.json").c_str(), (out / "report.html").c_str(),
-              seconds_since(start));
+              dama::seconds_since(start));
 }
 
 void setup(CLI::App& cmd) {

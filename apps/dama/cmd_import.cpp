@@ -1,9 +1,9 @@
 // dama import: a part-labelled clothed mesh (glTF/GLB, OBJ, PLY, ...) → a dataset with a fitted
 // body, ready for `dama reconstruct` and `dama eval`.
-#include <chrono>
 #include <memory>
 
 #include "command.h"
+#include "dama/core/clock.h"
 #include "dama/core/error.h"
 #include "dama/core/log.h"
 #include "dama/importer/import_subject.h"
@@ -25,10 +25,9 @@ void run(const Options& o) {
   i.labels.ignore = o.ignore;
   i.model_path = o.model_path;
   i.body_params = o.body_params;
-  const auto start = std::chrono::steady_clock::now();
+  const auto start = dama::Clock::now();
   const dama::importer::ImportReport r = dama::importer::import_subject(i, o.out);
-  const double total =
-      std::chrono::duration<double>(std::chrono::steady_clock::now() - start).count();
+  const double total = dama::seconds_since(start);
   dama::log_info("import: wrote ", o.out, " (", r.parts, " parts, ", r.faces, " faces) in ", total,
                  " s: read ", r.seconds_read, " s, body fit ", r.seconds_fit, " s, render ",
                  r.seconds_render, " s, ground truth ", r.seconds_write, " s");

@@ -3,7 +3,6 @@
 // posed body as the simulator's collider and a report.json of the checks.
 #include <ATen/ATen.h>
 
-#include <chrono>
 #include <cmath>
 #include <cstdio>
 #include <memory>
@@ -14,6 +13,7 @@
 #include "dama/avatar/garment_mesh.h"
 #include "dama/avatar/layered_avatar.h"
 #include "dama/compose/layers.h"
+#include "dama/core/clock.h"
 #include "dama/core/error.h"
 #include "dama/core/json.h"
 #include "dama/core/labels.h"
@@ -143,7 +143,7 @@ Json write_glbs(const fs::path& out, const std::vector<GarmentMesh>& bind_meshes
 }
 
 void run(const Args& args) {
-  const auto start = std::chrono::steady_clock::now();
+  const auto start = dama::Clock::now();
   const dama::avatar::LayeredAvatar avatar = dama::avatar::load_avatar(args.avatar);
   dama::avatar::BodyReference body = avatar.body;
   if (!args.body_model.empty()) body.model_path = args.body_model;
@@ -198,8 +198,7 @@ void run(const Args& args) {
         canonical ? meshes : dama::avatar::extract_garment_meshes(avatar, layers, bind, rig, o);
     glb = write_glbs(out, bind_meshes, rig, bind, failures);
   }
-  const double seconds =
-      std::chrono::duration<double>(std::chrono::steady_clock::now() - start).count();
+  const double seconds = dama::seconds_since(start);
   const Json report = {{"avatar", args.avatar},
                        {"pose", args.pose},
                        {"options",

@@ -1,10 +1,10 @@
 // dama synth: synthetic clothed-avatar datasets with exact per-layer ground truth.
-#include <chrono>
 #include <cstdio>
 #include <iostream>
 #include <memory>
 
 #include "command.h"
+#include "dama/core/clock.h"
 #include "dama/core/error.h"
 #include "dama/core/log.h"
 #include "dama/synth/subject.h"
@@ -36,10 +36,9 @@ void run(const Options& o) {
   dama::require(!o.out.empty(), "--out", "give the output dataset directory");
   dama::synth::SynthOptions s = o.synth;
   s.subject = o.subject;
-  const auto start = std::chrono::steady_clock::now();
+  const auto start = dama::Clock::now();
   const dama::synth::SynthReport r = dama::synth::synthesize(s, o.out);
-  const double total =
-      std::chrono::duration<double>(std::chrono::steady_clock::now() - start).count();
+  const double total = dama::seconds_since(start);
   dama::log_info("synth: wrote ", o.out, " (camera distance ", r.radius, " m) in ", total,
                  " s: body ", r.seconds_body, " s, garments ", r.seconds_dress, " s, render ",
                  r.seconds_render, " s, ground truth ", r.seconds_write, " s");
