@@ -7,10 +7,10 @@
 //   layer, gt/skin.ply (body faces no garment covers), gt/full.ply (skin + garments),
 //   gt/samples_<label>.ply and gt/samples_skin.ply (area-uniform samples of each surface),
 //   gt/visible_<label>.ply (those of them seen by at least one camera: what a scan of the
-//   dressed subject holds of that layer), gt/samples_full.ply (samples of full.ply seen by at least one camera); with export_glb also
-//   subject.glb (the rendered meshes as binary glTF: "Body" with material "Skin", then one
-//   vertex-coloured mesh per garment named by its kind, e.g. "TShirt" with "TShirtMaterial";
-//   metres, y up).
+//   dressed subject holds of that layer), gt/samples_full.ply (samples of full.ply seen by at
+//   least one camera); with export_glb also subject.glb (the rendered meshes as binary glTF:
+//   "Body" with material "Skin", then one vertex-coloured mesh per garment named by its kind,
+//   e.g. "TShirt" with "TShirtMaterial"; metres, y up).
 #include <cstdint>
 #include <filesystem>
 #include <string>
