@@ -11,6 +11,7 @@
 #include <thread>
 
 #include "command.h"
+#include "dama/core/allocator.h"
 #include "dama/core/error.h"
 #include "dama/core/log.h"
 
@@ -60,6 +61,7 @@ std::string one_line(const std::string& message) {
 }  // namespace
 
 int main(int argc, char** argv) {
+  dama::retain_freed_memory();
   CLI::App app{"dama: layered, body-anchored 2D Gaussian avatars (DAMA)"};
   app.require_subcommand(1);
   int threads = static_cast<int>(std::max(1u, std::thread::hardware_concurrency()));

@@ -24,6 +24,7 @@ from ._dama import (  # noqa: F401
     read_dataset,
     read_image,
     reconstruct,
+    retain_freed_memory,
     synth,
     write_body_params,
     write_png,
@@ -32,5 +33,5 @@ from ._dama import (  # noqa: F401
 __all__ = [
     "Avatar", "Body", "Camera", "Dataset", "DatasetView", "Error", "NUM_SUBJECTS", "evaluate",
     "import_subject", "look_at", "rasterize", "read_body_params", "read_dataset", "read_image", "reconstruct",
-    "set_log_level", "synth", "write_body_params", "write_png",
+    "retain_freed_memory", "set_log_level", "synth", "write_body_params", "write_png",
 ]

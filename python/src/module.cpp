@@ -1,6 +1,7 @@
 // The _dama extension module (imported by the dama package's __init__.py after torch).
 #include "bindings.h"
 
+#include "dama/core/allocator.h"
 #include "dama/core/error.h"
 
 namespace dama::python {
@@ -37,6 +38,9 @@ PYBIND11_MODULE(_dama, m) {
   // For tests: where the C++ side sees a tensor's data (equal to tensor.data_ptr(): no copy).
   m.def("_data_ptr",
         [](const at::Tensor& t) { return reinterpret_cast<std::uintptr_t>(t.data_ptr()); });
+  m.def("retain_freed_memory", &dama::retain_freed_memory,
+        "Keep freed heap memory in the process (as the dama command does): long reconstructions "
+        "run about a third faster; resident memory stays at its peak. Process-wide, not undone.");
   dama::python::bind_core(m);
   dama::python::bind_avatar(m);
 }

@@ -41,6 +41,16 @@ def test_render_is_visible_and_deterministic():
     assert torch.equal(a["features"], b["features"])
 
 
+def test_retained_heap_gives_the_same_render():
+    camera, inputs = tiny_scene(torch.float32)
+    before = dama.rasterize(*inputs, camera)
+    dama.retain_freed_memory()
+    for _ in range(3):  # freed buffers are now reused rather than fresh zero pages
+        after = dama.rasterize(*inputs, camera)
+        for name in ("features", "alpha", "depth", "normals"):
+            assert torch.equal(before[name], after[name])
+
+
 def test_tensors_cross_without_a_copy():
     camera, inputs = tiny_scene(torch.float32)
     for t in inputs:
