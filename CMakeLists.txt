@@ -49,6 +49,10 @@ add_compile_options(-Wall -Wextra -Wno-unused-parameter -Wno-sign-compare)
 # Every object is position independent, so that the module libraries also link into the Python
 # extension; one flag for every target keeps the shared precompiled header valid for all.
 add_compile_options(-fPIC)
+# at::parallel_for is a header template whose `#pragma omp parallel` is compiled into dama's own
+# objects: without OpenMP there (libtorch's own libgomp), every dama kernel runs on one thread.
+find_package(OpenMP REQUIRED COMPONENTS CXX)
+link_libraries(OpenMP::OpenMP_CXX)
 include(cmake/dama_module.cmake)
 
 # One precompiled libtorch header, reused by every module that includes libtorch.
