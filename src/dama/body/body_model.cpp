@@ -6,6 +6,7 @@
 #include "dama/core/error.h"
 #include "dama/core/log.h"
 #include "dama/geometry/rotation.h"
+#include "dama/geometry/small_vectors.h"
 #include "dama/geometry/subdivision.h"
 
 namespace dama::body {
@@ -33,7 +34,7 @@ at::Tensor batched_vertex_normals(const at::Tensor& v, const at::Tensor& faces) 
   const at::Tensor n = at::cross(v1 - v0, v2 - v0, -1);
   at::Tensor acc = at::zeros_like(v);
   for (int64_t k = 0; k < 3; ++k) acc = acc.index_add(1, f.select(1, k), n);
-  return acc / at::clamp_min(acc.norm(2, -1, /*keepdim=*/true), 1e-20);
+  return geometry::unit_vectors(acc, 1e-20);
 }
 
 void require_shape(const at::Tensor& t, std::vector<int64_t> shape, const std::string& what,

@@ -2,6 +2,8 @@
 
 #include <ATen/ATen.h>
 
+#include "dama/geometry/small_vectors.h"
+
 namespace dama::geometry {
 namespace {
 
@@ -105,7 +107,7 @@ at::Tensor quat_conjugate(const at::Tensor& q) {
 }
 
 at::Tensor quat_normalize(const at::Tensor& q) {
-  return q / at::clamp_min(q.norm(2, -1, /*keepdim=*/true), 1e-12);
+  return unit_vectors(q, 1e-12);
 }
 
 at::Tensor quat_rotate(const at::Tensor& quat, const at::Tensor& v) {

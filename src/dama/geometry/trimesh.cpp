@@ -9,6 +9,7 @@
 #include <vector>
 
 #include "dama/geometry/rotation.h"
+#include "dama/geometry/small_vectors.h"
 
 namespace dama::geometry {
 namespace {
@@ -26,7 +27,7 @@ at::Tensor from_vector(const std::vector<int64_t>& v) {
 }
 
 at::Tensor safe_normalize(const at::Tensor& v) {
-  return v / at::clamp_min(v.norm(2, -1, /*keepdim=*/true), 1e-20);
+  return unit_vectors(v, 1e-20);
 }
 
 }  // namespace

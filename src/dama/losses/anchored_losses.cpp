@@ -2,6 +2,8 @@
 
 #include <ATen/ATen.h>
 
+#include "dama/geometry/small_vectors.h"
+
 namespace dama::losses {
 
 at::Tensor scale_prior(const at::Tensor& log_scale, const at::Tensor& reference) {
@@ -22,7 +24,7 @@ at::Tensor canonical_distance(const at::Tensor& means, const at::Tensor& centres
 }
 
 at::Tensor rotation_prior(const at::Tensor& rot_rel) {
-  const auto w = rot_rel.select(1, 0) / rot_rel.norm(2, 1).clamp_min(1e-12);
+  const auto w = geometry::unit_vectors(rot_rel, 1e-12).select(1, 0);
   return (1 - w).mean();
 }
 

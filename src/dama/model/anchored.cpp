@@ -7,6 +7,7 @@
 
 #include "dama/core/error.h"
 #include "dama/geometry/rotation.h"
+#include "dama/geometry/small_vectors.h"
 
 namespace dama::model {
 
@@ -77,7 +78,7 @@ at::Tensor surface_points(const AnchoredGaussians& g, const AnchorSurface& s) {
 
 at::Tensor interpolated_normals(const AnchoredGaussians& g, const AnchorSurface& s) {
   const auto n = weighted_corners(g, s, s.vertex_normals);
-  return n / n.norm(2, 1, true).clamp_min(1e-12);
+  return geometry::unit_vectors(n, 1e-12);
 }
 
 at::Tensor means(const AnchoredGaussians& g, const AnchorSurface& s) {

@@ -9,6 +9,7 @@
 #include <vector>
 
 #include "dama/core/error.h"
+#include "dama/geometry/small_vectors.h"
 
 namespace dama::render {
 namespace {
@@ -151,7 +152,7 @@ at::Tensor area_weighted_normals(const at::Tensor& v, const at::Tensor& f) {
   const auto fn = at::cross(b - a, c - a, 1);  // length = 2 · area
   auto vn = at::zeros_like(v);
   for (int k = 0; k < 3; ++k) vn.index_add_(0, f.select(1, k), fn);
-  return vn / vn.norm(2, 1, true).clamp_min(1e-12);
+  return geometry::unit_vectors(vn, 1e-12);
 }
 
 PreparedMesh prepare(const MeshRenderInput& in) {

@@ -10,6 +10,7 @@
 
 #include "dama/core/error.h"
 #include "dama/geometry/rotation.h"
+#include "dama/geometry/small_vectors.h"
 #include "dama/render/cpu/raster_cpu.h"
 
 namespace dama::render {
@@ -284,8 +285,9 @@ at::Tensor antialiasing_factor(const at::Tensor& means, const at::Tensor& quats,
   const auto row1 = camera.fy() * dy;
   const auto det = row0.select(1, 0) * row1.select(1, 1) - row0.select(1, 1) * row1.select(1, 0);
   const double var = 1.0 / cpu::kFilterInvSq;
-  const auto a = (row0 * row0).sum(1) + var, b = (row0 * row1).sum(1),
-             c = (row1 * row1).sum(1) + var;
+  const auto a = geometry::squared_lengths(row0) + var,
+             b = row0.select(1, 0) * row1.select(1, 0) + row0.select(1, 1) * row1.select(1, 1),
+             c = geometry::squared_lengths(row1) + var;
   return det.abs() / (a * c - b * b).sqrt();
 }
 
