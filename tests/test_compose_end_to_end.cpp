@@ -9,6 +9,7 @@
 #include <sstream>
 
 #include "dama/compose/layers.h"
+#include "dama/core/atomic_write.h"
 #include "dama/io/npz.h"
 #include "support/avatar_fixture.h"
 #include "support/test_support.h"
@@ -103,6 +104,18 @@ TEST(ComposeEndToEnd, TransferReorderAnimateFromTheCommandLine) {
                         "meshes/body.obj", "meshes/report.json"}) {
     EXPECT_TRUE(fs::exists(dir / f)) << f;
   }
+  // A second run replaces its own previous set whole (without --glb: no .glb is left over) but
+  // refuses a folder holding anything else, before any work.
+  ASSERT_EQ(
+      run("mesh --avatar " + (dir / "d").string() + " --out " + (dir / "meshes").string(), &out), 0)
+      << out;
+  EXPECT_FALSE(fs::exists(dir / "meshes/outer.glb"));
+  EXPECT_TRUE(fs::exists(dir / "meshes/outer.obj"));
+  write_file_atomic(dir / "mine/notes.txt", "keep");
+  EXPECT_NE(
+      run("mesh --avatar " + (dir / "d").string() + " --out " + (dir / "mine").string(), &out), 0);
+  EXPECT_NE(out.find("other than a previous dama mesh output"), std::string::npos) << out;
+  EXPECT_EQ(read_file(dir / "mine/notes.txt"), "keep");
 
   write_motion(dir / "motion.npz", 6);
   ASSERT_EQ(run("animate --avatar " + (dir / "d").string() + " --motion " +
@@ -116,6 +129,12 @@ TEST(ComposeEndToEnd, TransferReorderAnimateFromTheCommandLine) {
   EXPECT_EQ(anim["worst_body_penetration_exact_percent"], 0.0);
   EXPECT_EQ(anim["worst_layer_offset_violation_percent"], 0.0);
   EXPECT_TRUE(fs::exists(dir / "anim" / "frames" / "frame_00002.png"));
+  const std::string again = "animate --avatar " + (dir / "d").string() + " --motion " +
+                            (dir / "motion.npz").string() + " --out " + (dir / "anim").string() +
+                            " --frames 0:6:2 --res 32 --no-video";
+  EXPECT_NE(run(again, &out), 0) << "an existing animation is not overwritten frame by frame";
+  EXPECT_NE(out.find("--resume"), std::string::npos) << out;
+  ASSERT_EQ(run(again + " --resume", &out), 0) << out;
   EXPECT_NE(run("animate --avatar " + (dir / "d").string() + " --motion " +
                     (dir / "nope.npz").string() + " --out " + (dir / "anim2").string(),
                 &out),

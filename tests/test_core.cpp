@@ -1,4 +1,7 @@
 #include <gtest/gtest.h>
+#include <signal.h>
+#include <sys/wait.h>
+#include <unistd.h>
 
 #include <fstream>
 #include <stdexcept>
@@ -8,6 +11,7 @@
 #include "dama/core/atomic_write.h"
 #include "dama/core/error.h"
 #include "dama/core/json.h"
+#include "dama/core/output_lock.h"
 #include "dama/core/paths.h"
 #include "dama/core/progress.h"
 #include "dama/core/rng.h"
@@ -49,6 +53,47 @@ TEST(AtomicWrite, FailedWriterKeepsOldFile) {
   int files = 0;
   for ([[maybe_unused]] const auto& e : fs::directory_iterator(dir.path())) ++files;
   EXPECT_EQ(files, 1);
+}
+
+TEST(OutputLock, SecondWriterIsRefusedUntilTheFirstIsDone) {
+  test::TempDir dir;
+  const fs::path out = dir / "avatar";
+  {
+    const OutputLock first(out);
+    EXPECT_TRUE(fs::exists(OutputLock::path_for(out)));
+    EXPECT_DAMA_ERROR(OutputLock second(out), "another dama command");
+    EXPECT_DAMA_ERROR(write_folder_atomic(out, false, [](const fs::path&) {}), "is writing");
+    EXPECT_FALSE(fs::exists(out));
+  }
+  EXPECT_FALSE(fs::exists(OutputLock::path_for(out))) << "a released lock leaves no file";
+  write_folder_atomic(out, false, [](const fs::path& tmp) { write_file_atomic(tmp / "a", "1"); });
+  EXPECT_EQ(read_file(out / "a"), "1");
+  EXPECT_EQ(OutputLock::path_for(dir / "avatar/"), OutputLock::path_for(out));
+}
+
+TEST(OutputLock, AWriterKilledWithSigkillLeavesNoStaleLock) {
+  test::TempDir dir;
+  const fs::path out = dir / "run";
+  int ready[2];
+  ASSERT_EQ(pipe(ready), 0);
+  const pid_t child = fork();
+  ASSERT_GE(child, 0);
+  if (child == 0) {
+    const OutputLock held(out);
+    const char c = 1;
+    if (write(ready[1], &c, 1) != 1) _exit(1);
+    pause();  // killed here, the lock still held
+    _exit(0);
+  }
+  char c = 0;
+  ASSERT_EQ(read(ready[0], &c, 1), 1);
+  EXPECT_DAMA_ERROR(OutputLock refused(out), std::to_string(child));  // names the holder
+  kill(child, SIGKILL);
+  waitpid(child, nullptr, 0);
+  close(ready[0]);
+  close(ready[1]);
+  EXPECT_TRUE(fs::exists(OutputLock::path_for(out)));  // the file stays behind...
+  EXPECT_NO_THROW(OutputLock taken(out));              // ...but does not lock anyone out
 }
 
 TEST(ReadFile, MissingFileNamed) {

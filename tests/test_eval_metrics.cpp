@@ -101,3 +101,20 @@ TEST(Metrics, SilhouetteErrorSplitsTheErrorByDistanceToTheTrueOutline) {
   EXPECT_NEAR(s.psnr_outside_band(), 10 * std::log10((144.0 - band_pixels) / inside_se), 1e-4);
   EXPECT_THROW(s.add(image, truth, fg.slice(0, 0, 6)), Error);
 }
+
+TEST(Metrics, SilhouetteCoverageCountsBothWaysAgainstTheTrueSilhouette) {
+  auto fg = torch::zeros({12, 12}, torch::kBool);
+  fg.slice(0, 3, 9).slice(1, 3, 9).fill_(true);  // 36 pixels
+  auto covered = fg.clone();
+  covered.slice(0, 3, 9).select(1, 9).fill_(true);  // 6 pixels too wide on the right
+  covered[5][5] = false;                            // and one hole
+  covered[6][4] = false;                            // and another
+  eval::SilhouetteError s;
+  EXPECT_EQ(s.covered_outside_percent(), 0.0);
+  s.add_coverage(covered, fg);
+  EXPECT_NEAR(s.covered_outside_percent(), 100.0 * 6 / 36, 1e-12);
+  EXPECT_NEAR(s.uncovered_inside_percent(), 100.0 * 2 / 36, 1e-12);
+  s.add_coverage(fg, fg);  // a perfect second view halves both shares
+  EXPECT_NEAR(s.covered_outside_percent(), 100.0 * 6 / 72, 1e-12);
+  EXPECT_THROW(s.add_coverage(covered.slice(0, 0, 6), fg), Error);
+}

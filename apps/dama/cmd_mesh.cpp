@@ -13,6 +13,7 @@
 #include "dama/avatar/garment_mesh.h"
 #include "dama/avatar/layered_avatar.h"
 #include "dama/compose/layers.h"
+#include "dama/core/atomic_write.h"
 #include "dama/core/clock.h"
 #include "dama/core/error.h"
 #include "dama/core/json.h"
@@ -155,9 +156,13 @@ void run(const Args& args) {
   dama::require(!layers.empty(), "--layers",
                 "the avatar has no garment layers (name skin or hair explicitly to mesh them)");
   const fs::path out = args.out.empty() ? fs::path(args.avatar) / "meshes" : fs::path(args.out);
+  // The whole set is written to a temporary folder and moved into place: a killed run leaves the
+  // previous meshes or none. Only a previous `dama mesh` output is replaced.
+  const bool replaces_meshes = fs::exists(out / "report.json") && fs::exists(out / "body.obj");
   std::error_code ec;
-  fs::create_directories(out, ec);  // fail before the work, not after it
-  dama::require(!ec, out.string(), "cannot create folder: " + ec.message());
+  dama::require(replaces_meshes || !fs::exists(out, ec) || fs::is_empty(out, ec), out.string(),
+                "exists and holds files other than a previous dama mesh output; choose another "
+                "--out");
   dama::avatar::GarmentMeshOptions o;
   o.smoothing_iterations = args.iterations;
   o.inflation = args.inflate_mm / 1000;
@@ -171,51 +176,55 @@ void run(const Args& args) {
   const std::vector<GarmentMesh> meshes =
       dama::avatar::extract_garment_meshes(avatar, layers, posed, rig, o);
 
-  const at::Tensor body_vertices = posed.coarse_vertices.to(at::kCPU);
-  dama::io::write_obj(out / "body.obj",
-                      {body_vertices,
-                       rig.coarse.faces(),
-                       dama::geometry::vertex_normals(body_vertices, rig.coarse.faces()),
-                       {}});
   std::int64_t failures = 0;
-  Json layer_report = Json::array();
-  for (const auto& m : meshes) {
-    dama::io::write_obj(out / (m.name + ".obj"), mesh_data(m));
-    dama::io::write_ply_mesh(out / (m.name + ".ply"), mesh_data(m));
-    Json j = mesh_json(m);
-    j["name"] = m.name;
-    j["label"] = dama::label_name(m.label);
-    j["files"] = {m.name + ".obj", m.name + ".ply"};
-    layer_report.push_back(j);
-    failures += !m.ok();
-  }
-  print_table(meshes);
+  double seconds = 0;
+  dama::write_folder_atomic(out, replaces_meshes, [&](const fs::path& dir) {
+    const at::Tensor body_vertices = posed.coarse_vertices.to(at::kCPU);
+    dama::io::write_obj(dir / "body.obj",
+                        {body_vertices,
+                         rig.coarse.faces(),
+                         dama::geometry::vertex_normals(body_vertices, rig.coarse.faces()),
+                         {}});
+    Json layer_report = Json::array();
+    for (const auto& m : meshes) {
+      dama::io::write_obj(dir / (m.name + ".obj"), mesh_data(m));
+      dama::io::write_ply_mesh(dir / (m.name + ".ply"), mesh_data(m));
+      Json j = mesh_json(m);
+      j["name"] = m.name;
+      j["label"] = dama::label_name(m.label);
+      j["files"] = {m.name + ".obj", m.name + ".ply"};
+      layer_report.push_back(j);
+      failures += !m.ok();
+    }
+    print_table(meshes);
 
-  Json glb = nullptr;
-  if (args.glb) {
-    const dama::model::PosedRig bind = canonical ? posed : dama::model::pose_rig(rig, bind_params);
-    const std::vector<GarmentMesh> bind_meshes =
-        canonical ? meshes : dama::avatar::extract_garment_meshes(avatar, layers, bind, rig, o);
-    glb = write_glbs(out, bind_meshes, rig, bind, failures);
-  }
-  const double seconds = dama::seconds_since(start);
-  const Json report = {{"avatar", args.avatar},
-                       {"pose", args.pose},
-                       {"options",
-                        {{"smoothing_iterations", o.smoothing_iterations},
-                         {"smoothing_lambda", o.smoothing_lambda},
-                         {"inflation_mm", 1000 * o.inflation},
-                         {"min_clearance_mm", 1000 * o.min_clearance},
-                         {"repair_rounds", o.repair_rounds}}},
-                       {"body",
-                        {{"file", "body.obj"},
-                         {"vertices", body_vertices.size(0)},
-                         {"faces", rig.coarse.num_faces()}}},
-                       {"layers", layer_report},
-                       {"glb", glb},
-                       {"failures", failures},
-                       {"seconds", seconds}};
-  dama::write_json(out / "report.json", report);
+    Json glb = nullptr;
+    if (args.glb) {
+      const dama::model::PosedRig bind =
+          canonical ? posed : dama::model::pose_rig(rig, bind_params);
+      const std::vector<GarmentMesh> bind_meshes =
+          canonical ? meshes : dama::avatar::extract_garment_meshes(avatar, layers, bind, rig, o);
+      glb = write_glbs(dir, bind_meshes, rig, bind, failures);
+    }
+    seconds = dama::seconds_since(start);
+    const Json report = {{"avatar", args.avatar},
+                         {"pose", args.pose},
+                         {"options",
+                          {{"smoothing_iterations", o.smoothing_iterations},
+                           {"smoothing_lambda", o.smoothing_lambda},
+                           {"inflation_mm", 1000 * o.inflation},
+                           {"min_clearance_mm", 1000 * o.min_clearance},
+                           {"repair_rounds", o.repair_rounds}}},
+                         {"body",
+                          {{"file", "body.obj"},
+                           {"vertices", body_vertices.size(0)},
+                           {"faces", rig.coarse.num_faces()}}},
+                         {"layers", layer_report},
+                         {"glb", glb},
+                         {"failures", failures},
+                         {"seconds", seconds}};
+    dama::write_json(dir / "report.json", report);
+  });
   std::printf("meshes written to %s in %.1f s%s\n", out.string().c_str(), seconds,
               failures ? " -- SOME CHECKS FAIL, see report.json" : "");
   dama::require(!(args.strict && failures), "dama mesh",

@@ -9,6 +9,7 @@
 
 #include "dama/core/error.h"
 #include "dama/core/log.h"
+#include "dama/core/output_lock.h"
 #include "dama/core/progress.h"
 #include "dama/io/image.h"
 
@@ -104,6 +105,10 @@ AnimationReport animate(const avatar::LayeredAvatar& avatar, const model::BodyRi
                         const PoseSequence& seq, const AnimateOptions& o) {
   at::NoGradGuard no_grad;
   require(!seq.frames.empty(), seq.source, "the sequence has no frames");
+  const OutputLock lock(o.out);
+  std::error_code ec;
+  require(o.resume || !fs::exists(o.out, ec) || fs::is_empty(o.out, ec), o.out.string(),
+          "exists already; pass --resume to continue its frames or choose another --out");
   fs::create_directories(o.out / "frames");
   fs::create_directories(o.out / "checks");
   if (o.write_splats) fs::create_directories(o.out / "splats");

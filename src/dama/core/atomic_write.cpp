@@ -9,6 +9,7 @@
 #include <sstream>
 
 #include "dama/core/error.h"
+#include "dama/core/output_lock.h"
 
 namespace fs = std::filesystem;
 
@@ -44,6 +45,7 @@ void write_atomic(const fs::path& path, const std::function<void(const fs::path&
 
 void write_folder_atomic(const fs::path& dir, bool overwrite,
                          const std::function<void(const fs::path&)>& write) {
+  const OutputLock lock(dir);
   std::error_code ec;
   const bool exists = fs::exists(dir, ec);
   require(!exists || fs::is_directory(dir, ec), dir.string(), "exists and is not a folder");

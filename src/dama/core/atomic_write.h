@@ -17,7 +17,8 @@ void write_atomic(const std::filesystem::path& path,
 // A whole folder: calls write(tmp_dir) on a new, empty temporary folder beside `dir`, then moves
 // it into place. An existing `dir` that is not empty is refused (dama::Error naming it) unless
 // `overwrite`, and is then replaced only once the new folder is complete. On any exception the
-// temporary folder is removed and `dir` is untouched.
+// temporary folder is removed and `dir` is untouched. Holds `dir`'s OutputLock throughout, so a
+// second writer of the same folder is refused.
 void write_folder_atomic(const std::filesystem::path& dir, bool overwrite,
                          const std::function<void(const std::filesystem::path& tmp_dir)>& write);
 

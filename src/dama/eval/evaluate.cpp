@@ -173,6 +173,7 @@ EvalResult evaluate(const avatar::LayeredAvatar& avatar, const fs::path& data,
       confusion.add(render.labels, mask);
       if (!r.silhouette) r.silhouette.emplace();
       r.silhouette->add(render.rgb, truth, mask > 0);
+      r.silhouette->add_coverage(render.labels > 0, mask > 0);
     }
     if (!o.renders_dir.empty()) {
       io::write_png(fs::path(o.renders_dir) / (cam.name + "_rgb.png"), render.rgb);
@@ -275,7 +276,9 @@ Json to_json(const EvalResult& r) {
        r.silhouette ? Json{{"band_px", r.silhouette->band_px()},
                            {"band_share_percent", 100 * r.silhouette->band_share()},
                            {"background_share_percent", 100 * r.silhouette->background_share()},
-                           {"psnr_outside_band", r.silhouette->psnr_outside_band()}}
+                           {"psnr_outside_band", r.silhouette->psnr_outside_band()},
+                           {"covered_outside_percent", r.silhouette->covered_outside_percent()},
+                           {"uncovered_inside_percent", r.silhouette->uncovered_inside_percent()}}
                     : Json()},
       {"lpips", r.lpips ? Json(*r.lpips) : Json("n/a (no LPIPS weights)")},
       {"chamfer", chamfer_json(r.chamfer)},
@@ -307,7 +310,9 @@ std::string to_markdown(const EvalResult& r) {
         << " px of the true silhouette: " << fmt(100 * r.silhouette->band_share(), 1)
         << " % (on true-background pixels: " << fmt(100 * r.silhouette->background_share(), 1)
         << " %); PSNR outside that band " << fmt(r.silhouette->psnr_outside_band(), 2)
-        << " dB.\n\n";
+        << " dB. Coverage at α 0.5, of the true silhouette's pixels: "
+        << fmt(r.silhouette->covered_outside_percent(), 2) << " % covered outside it, "
+        << fmt(r.silhouette->uncovered_inside_percent(), 2) << " % uncovered inside.\n\n";
   }
   out << "| layer | Gaussians | CD (mm) ↓ | CD, seen part (mm) ↓ | below a lower layer (%) ↓ | "
          "offset error median / p90 "

@@ -40,6 +40,23 @@ void SilhouetteError::add(const at::Tensor& image, const at::Tensor& reference,
   band_pixels_ += band.sum().item<std::int64_t>();
 }
 
+void SilhouetteError::add_coverage(const at::Tensor& covered, const at::Tensor& foreground) {
+  require(covered.sizes() == foreground.sizes() && covered.dim() == 2, "silhouette coverage",
+          "coverage and mask differ in size");
+  const at::Tensor c = covered.to(at::kBool), f = foreground.to(at::kBool);
+  foreground_ += f.sum().item<std::int64_t>();
+  covered_outside_ += c.logical_and(f.logical_not()).sum().item<std::int64_t>();
+  uncovered_inside_ += f.logical_and(c.logical_not()).sum().item<std::int64_t>();
+}
+
+double SilhouetteError::covered_outside_percent() const {
+  return foreground_ > 0 ? 100.0 * covered_outside_ / foreground_ : 0;
+}
+
+double SilhouetteError::uncovered_inside_percent() const {
+  return foreground_ > 0 ? 100.0 * uncovered_inside_ / foreground_ : 0;
+}
+
 double SilhouetteError::band_share() const {
   return total_ > 0 ? band_ / total_ : 0;
 }

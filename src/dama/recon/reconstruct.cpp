@@ -11,6 +11,7 @@
 #include "dama/body/body_params.h"
 #include "dama/core/labels.h"
 #include "dama/core/log.h"
+#include "dama/core/output_lock.h"
 #include "dama/eval/metrics.h"
 #include "dama/io/image.h"
 #include "dama/io/npz.h"
@@ -170,6 +171,7 @@ void refine_body_fit(const TrainingData& data, const model::BodyRig& rig, const 
 ReconstructSummary reconstruct(const ReconstructOptions& o) {
   ReconstructSummary summary;
   check_output(o);
+  const OutputLock lock(o.out);
   const io::Dataset dataset = io::read_dataset(o.data);
   const TrainingData data = load_training_data(dataset, o.config.resolution);
   require(std::any_of(
