@@ -19,8 +19,8 @@ class SilhouetteError {
   explicit SilhouetteError(int band_px = 2) : band_px_(band_px) {}
   // image, reference: (H,W,3) in [0,1]; foreground: (H,W) bool, the true silhouette.
   void add(const at::Tensor& image, const at::Tensor& reference, const at::Tensor& foreground);
-  // Coverage of the true silhouette: covered (H,W) bool, the pixels the render covers (its label
-  // where α > 0.5); foreground (H,W) bool. A render whose outline is too wide covers true
+  // Coverage of the true silhouette: covered (H,W) bool, the pixels the render covers (its
+  // accumulated α > 0.5); foreground (H,W) bool. A render whose outline is too wide covers true
   // background; one too narrow leaves true foreground uncovered.
   void add_coverage(const at::Tensor& covered, const at::Tensor& foreground);
   int band_px() const { return band_px_; }
