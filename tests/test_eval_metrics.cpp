@@ -4,6 +4,7 @@
 #include <cmath>
 
 #include "dama/core/error.h"
+#include "dama/core/labels.h"
 #include "dama/eval/metrics.h"
 #include "dama/geometry/primitives.h"
 
@@ -103,18 +104,28 @@ TEST(Metrics, SilhouetteErrorSplitsTheErrorByDistanceToTheTrueOutline) {
 }
 
 TEST(Metrics, SilhouetteCoverageCountsBothWaysAgainstTheTrueSilhouette) {
-  auto fg = torch::zeros({12, 12}, torch::kBool);
-  fg.slice(0, 3, 9).slice(1, 3, 9).fill_(true);  // 36 pixels
-  auto covered = fg.clone();
-  covered.slice(0, 3, 9).select(1, 9).fill_(true);  // 6 pixels too wide on the right
-  covered[5][5] = false;                            // and one hole
-  covered[6][4] = false;                            // and another
+  auto truth = torch::zeros({12, 12}, torch::kUInt8);
+  truth.slice(0, 3, 9).slice(1, 3, 9).fill_(kUpper);  // 36 pixels
+  truth.slice(0, 3, 5).slice(1, 3, 9).fill_(kSkin);   // 12 of them skin
+  auto rendered = truth.clone();
+  rendered.slice(0, 3, 9).select(1, 9).fill_(kUpper);  // 6 pixels too wide on the right
+  rendered[2][4] = kSkin;                              // 1 above
+  rendered[5][5] = 0;                                  // a hole in the shirt
+  rendered[6][4] = 0;                                  // and another
+  rendered[3][3] = 0;                                  // and one in the skin
   eval::SilhouetteError s;
   EXPECT_EQ(s.covered_outside_percent(), 0.0);
-  s.add_coverage(covered, fg);
-  EXPECT_NEAR(s.covered_outside_percent(), 100.0 * 6 / 36, 1e-12);
-  EXPECT_NEAR(s.uncovered_inside_percent(), 100.0 * 2 / 36, 1e-12);
-  s.add_coverage(fg, fg);  // a perfect second view halves both shares
-  EXPECT_NEAR(s.covered_outside_percent(), 100.0 * 6 / 72, 1e-12);
-  EXPECT_THROW(s.add_coverage(covered.slice(0, 0, 6), fg), Error);
+  s.add_coverage(rendered, truth);
+  EXPECT_NEAR(s.covered_outside_percent(), 100.0 * 7 / 36, 1e-12);
+  EXPECT_NEAR(s.uncovered_inside_percent(), 100.0 * 3 / 36, 1e-12);
+  EXPECT_NEAR(s.covered_outside_percent(kUpper), 100.0 * 6 / 36, 1e-12);
+  EXPECT_NEAR(s.covered_outside_percent(kSkin), 100.0 * 1 / 36, 1e-12);
+  EXPECT_EQ(s.covered_outside_percent(kHair), 0.0);
+  EXPECT_NEAR(s.uncovered_inside_percent(kUpper), 100.0 * 2 / 36, 1e-12);
+  EXPECT_NEAR(s.uncovered_inside_percent(kSkin), 100.0 * 1 / 36, 1e-12);
+  s.add_coverage(truth, truth);  // a perfect second view halves every share
+  EXPECT_NEAR(s.covered_outside_percent(), 100.0 * 7 / 72, 1e-12);
+  EXPECT_NEAR(s.uncovered_inside_percent(kSkin), 100.0 * 1 / 72, 1e-12);
+  EXPECT_THROW(s.add_coverage(rendered.slice(0, 0, 6), truth), Error);
+  EXPECT_THROW(s.add_coverage(rendered.clone().fill_(kNumLabels), truth), Error);
 }

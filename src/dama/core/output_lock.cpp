@@ -25,8 +25,8 @@ std::string read_holder(int fd) {
 // True when `fd` is still the file at `path` (a releasing writer may have unlinked it between
 // our open and our flock; then the lock we hold guards nothing).
 bool still_linked(int fd, const fs::path& path) {
-  struct stat held {
-  }, named{};
+  struct stat held = {};
+  struct stat named = {};
   return fstat(fd, &held) == 0 && stat(path.c_str(), &named) == 0 && held.st_ino == named.st_ino &&
          held.st_dev == named.st_dev;
 }

@@ -173,7 +173,7 @@ EvalResult evaluate(const avatar::LayeredAvatar& avatar, const fs::path& data,
       confusion.add(render.labels, mask);
       if (!r.silhouette) r.silhouette.emplace();
       r.silhouette->add(render.rgb, truth, mask > 0);
-      r.silhouette->add_coverage(render.alpha.squeeze(-1) > 0.5, mask > 0);
+      r.silhouette->add_coverage(render.labels, mask);
     }
     if (!o.renders_dir.empty()) {
       io::write_png(fs::path(o.renders_dir) / (cam.name + "_rgb.png"), render.rgb);
@@ -267,6 +267,12 @@ Json to_json(const EvalResult& r) {
   auto body_json = [](const std::optional<BodyError>& e) {
     return e ? Json{{"joint_mm", e->joint_mm}, {"vertex_mm", e->vertex_mm}} : Json();
   };
+  auto by_label = [&](double (SilhouetteError::*share)(int) const) {
+    Json j = Json::object();
+    for (int label = kSkin; label < kNumLabels; ++label)
+      j[label_name(label)] = (*r.silhouette.*share)(label);
+    return j;
+  };
   return {
       {"test_views", r.test_views},
       {"body_error", {{"given", body_json(r.body_given)}, {"refined", body_json(r.body_refined)}}},
@@ -278,7 +284,11 @@ Json to_json(const EvalResult& r) {
                            {"background_share_percent", 100 * r.silhouette->background_share()},
                            {"psnr_outside_band", r.silhouette->psnr_outside_band()},
                            {"covered_outside_percent", r.silhouette->covered_outside_percent()},
-                           {"uncovered_inside_percent", r.silhouette->uncovered_inside_percent()}}
+                           {"uncovered_inside_percent", r.silhouette->uncovered_inside_percent()},
+                           {"covered_outside_by_rendered_label_percent",
+                            by_label(&SilhouetteError::covered_outside_percent)},
+                           {"uncovered_inside_by_true_label_percent",
+                            by_label(&SilhouetteError::uncovered_inside_percent)}}
                     : Json()},
       {"lpips", r.lpips ? Json(*r.lpips) : Json("n/a (no LPIPS weights)")},
       {"chamfer", chamfer_json(r.chamfer)},

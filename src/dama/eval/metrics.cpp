@@ -5,8 +5,10 @@
 #include <algorithm>
 #include <cmath>
 #include <limits>
+#include <numeric>
 
 #include "dama/core/error.h"
+#include "dama/core/labels.h"
 #include "dama/geometry/knn.h"
 #include "dama/geometry/mesh_distance.h"
 #include "dama/geometry/trimesh.h"
@@ -40,21 +42,57 @@ void SilhouetteError::add(const at::Tensor& image, const at::Tensor& reference,
   band_pixels_ += band.sum().item<std::int64_t>();
 }
 
-void SilhouetteError::add_coverage(const at::Tensor& covered, const at::Tensor& foreground) {
-  require(covered.sizes() == foreground.sizes() && covered.dim() == 2, "silhouette coverage",
-          "coverage and mask differ in size");
-  const at::Tensor c = covered.to(at::kBool), f = foreground.to(at::kBool);
-  foreground_ += f.sum().item<std::int64_t>();
-  covered_outside_ += c.logical_and(f.logical_not()).sum().item<std::int64_t>();
-  uncovered_inside_ += f.logical_and(c.logical_not()).sum().item<std::int64_t>();
+namespace {
+
+// Counts (kNumLabels) of the labels of `labels` (H,W) at the pixels where `where` (H,W) holds.
+std::vector<std::int64_t> label_counts(const at::Tensor& labels, const at::Tensor& where) {
+  const auto counts = at::bincount(labels.masked_select(where), {}, kNumLabels).contiguous();
+  return {counts.data_ptr<std::int64_t>(), counts.data_ptr<std::int64_t>() + kNumLabels};
+}
+
+void accumulate(std::vector<std::int64_t>& sum, const std::vector<std::int64_t>& add) {
+  sum.resize(add.size(), 0);
+  for (std::size_t i = 0; i < add.size(); ++i) sum[i] += add[i];
+}
+
+double total(const std::vector<std::int64_t>& counts) {
+  return static_cast<double>(std::accumulate(counts.begin(), counts.end(), std::int64_t{0}));
+}
+
+double count_of(const std::vector<std::int64_t>& counts, int label) {
+  return label >= 0 && label < static_cast<int>(counts.size()) ? static_cast<double>(counts[label])
+                                                               : 0.0;
+}
+
+}  // namespace
+
+void SilhouetteError::add_coverage(const at::Tensor& rendered, const at::Tensor& truth) {
+  require(rendered.sizes() == truth.sizes() && rendered.dim() == 2, "silhouette coverage",
+          "rendered labels and mask differ in size");
+  const at::Tensor r = rendered.to(at::kLong), t = truth.to(at::kLong);
+  require(r.min().item<std::int64_t>() >= 0 && r.max().item<std::int64_t>() < kNumLabels &&
+              t.min().item<std::int64_t>() >= 0 && t.max().item<std::int64_t>() < kNumLabels,
+          "silhouette coverage", "a label outside 0.." + std::to_string(kNumLabels - 1));
+  const at::Tensor covered = r > 0, inside = t > 0;
+  foreground_ += inside.sum().item<std::int64_t>();
+  accumulate(covered_outside_, label_counts(r, covered.logical_and(inside.logical_not())));
+  accumulate(uncovered_inside_, label_counts(t, inside.logical_and(covered.logical_not())));
 }
 
 double SilhouetteError::covered_outside_percent() const {
-  return foreground_ > 0 ? 100.0 * covered_outside_ / foreground_ : 0;
+  return foreground_ > 0 ? 100.0 * total(covered_outside_) / foreground_ : 0;
 }
 
 double SilhouetteError::uncovered_inside_percent() const {
-  return foreground_ > 0 ? 100.0 * uncovered_inside_ / foreground_ : 0;
+  return foreground_ > 0 ? 100.0 * total(uncovered_inside_) / foreground_ : 0;
+}
+
+double SilhouetteError::covered_outside_percent(int label) const {
+  return foreground_ > 0 ? 100.0 * count_of(covered_outside_, label) / foreground_ : 0;
+}
+
+double SilhouetteError::uncovered_inside_percent(int label) const {
+  return foreground_ > 0 ? 100.0 * count_of(uncovered_inside_, label) / foreground_ : 0;
 }
 
 double SilhouetteError::band_share() const {

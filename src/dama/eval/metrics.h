@@ -19,14 +19,19 @@ class SilhouetteError {
   explicit SilhouetteError(int band_px = 2) : band_px_(band_px) {}
   // image, reference: (H,W,3) in [0,1]; foreground: (H,W) bool, the true silhouette.
   void add(const at::Tensor& image, const at::Tensor& reference, const at::Tensor& foreground);
-  // Coverage of the true silhouette: covered (H,W) bool, the pixels the render covers (its
-  // accumulated α > 0.5); foreground (H,W) bool. A render whose outline is too wide covers true
-  // background; one too narrow leaves true foreground uncovered.
-  void add_coverage(const at::Tensor& covered, const at::Tensor& foreground);
+  // Coverage of the true silhouette: rendered (H,W) integer, the label the render shows at each
+  // pixel (0 where its accumulated α ≤ 0.5); truth (H,W) integer, the true label mask (0:
+  // background). A render whose outline is too wide covers true background; one too narrow
+  // leaves true foreground uncovered. Labels in [0, kNumLabels).
+  void add_coverage(const at::Tensor& rendered, const at::Tensor& truth);
   int band_px() const { return band_px_; }
-  // Of the true silhouette's pixels (in %): covered pixels outside it, uncovered ones inside.
+  // Of the true silhouette's pixels (in %): covered pixels outside it, uncovered ones inside;
+  // with a label, only the covered pixels the render shows with it / the uncovered pixels whose
+  // true label it is.
   double covered_outside_percent() const;
   double uncovered_inside_percent() const;
+  double covered_outside_percent(int label) const;
+  double uncovered_inside_percent(int label) const;
   double band_share() const;         // of the squared error, within the band
   double background_share() const;   // of the squared error, on true-background pixels
   double psnr_outside_band() const;  // PSNR over the pixels outside the band
@@ -35,7 +40,8 @@ class SilhouetteError {
   int band_px_;
   double total_ = 0, band_ = 0, background_ = 0;
   std::int64_t pixels_ = 0, band_pixels_ = 0;
-  std::int64_t foreground_ = 0, covered_outside_ = 0, uncovered_inside_ = 0;
+  std::int64_t foreground_ = 0;
+  std::vector<std::int64_t> covered_outside_, uncovered_inside_;  // per label
 };
 
 struct ChamferResult {
