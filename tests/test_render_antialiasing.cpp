@@ -5,6 +5,7 @@
 
 #include <cmath>
 
+#include "dama/core/error.h"
 #include "dama/geometry/camera.h"
 #include "dama/geometry/rotation.h"
 #include "dama/render/rasterize.h"
@@ -39,7 +40,7 @@ Batch random_batch(int n, double scale_lo, double scale_hi) {
 
 // Slow reference: the Jacobian from central differences of Camera::project along the two
 // scaled tangent axes, then the factor's formula.
-double reference_factor(const Batch& b, int i, const Camera& cam) {
+double reference_factor(const Batch& b, int i, const Camera& cam, double var) {
   const auto R = dama::geometry::quat_to_matrix(b.quats[i]);
   const auto axis = [&](int k) {
     const double s = b.scales[i][k].item<double>();
@@ -56,7 +57,6 @@ double reference_factor(const Batch& b, int i, const Camera& cam) {
     J[0][k] = (plus.x - minus.x) / (2 * h);
     J[1][k] = (plus.y - minus.y) / (2 * h);
   }
-  const double var = 1.0 / 8;  // the filter's σ² = (√2/4)² px²
   const double det = J[0][0] * J[1][1] - J[0][1] * J[1][0];
   const double a = J[0][0] * J[0][0] + J[0][1] * J[0][1] + var;
   const double c = J[1][0] * J[1][0] + J[1][1] * J[1][1] + var;
@@ -69,17 +69,20 @@ double reference_factor(const Batch& b, int i, const Camera& cam) {
 TEST(Antialiasing, FactorMatchesTheProjectedJacobian) {
   const Camera cam = test_camera(64);
   const Batch b = random_batch(40, 0.001, 0.15);
-  const Tensor f = dama::render::antialiasing_factor(b.means, b.quats, b.scales, cam, 0.01);
-  ASSERT_EQ(f.sizes(), (at::IntArrayRef{40}));
-  double lo = 1, hi = 0;
-  for (int i = 0; i < 40; ++i) {
-    const double expected = reference_factor(b, i, cam);
-    EXPECT_NEAR(f[i].item<double>(), expected, 1e-6 * std::max(1.0, expected)) << "splat " << i;
-    lo = std::min(lo, expected);
-    hi = std::max(hi, expected);
+  for (const double var : {dama::render::kAntialiasVariance, 1.0 / 8}) {
+    const Tensor f = dama::render::antialiasing_factor(b.means, b.quats, b.scales, cam, 0.01, var);
+    ASSERT_EQ(f.sizes(), (at::IntArrayRef{40}));
+    double lo = 1, hi = 0;
+    for (int i = 0; i < 40; ++i) {
+      const double expected = reference_factor(b, i, cam, var);
+      EXPECT_NEAR(f[i].item<double>(), expected, 1e-6 * std::max(1.0, expected))
+          << "splat " << i << ", variance " << var;
+      lo = std::min(lo, expected);
+      hi = std::max(hi, expected);
+    }
+    EXPECT_LT(lo, 0.2);  // the batch spans sub-pixel to several-pixel splats
+    EXPECT_GT(hi, 0.9);
   }
-  EXPECT_LT(lo, 0.2);  // the batch spans sub-pixel to several-pixel splats
-  EXPECT_GT(hi, 0.9);
 }
 
 TEST(Antialiasing, LargeFaceOnSplatsKeepTheirOpacityAndEdgeOnOnesLoseIt) {
@@ -129,16 +132,22 @@ TEST(Antialiasing, RasterizeScalesTheOpacitiesByTheFactor) {
   const Batch b = random_batch(30, 0.005, 0.08);
   Splats s{b.means, b.quats, b.scales, at::full({30}, 0.8, at::kDouble),
            at::rand({30, 3}, at::kDouble)};
-  RasterSettings on;
-  on.antialiased = true;
   RasterSettings off;
   off.antialiased = false;
-  Splats scaled = s;
-  scaled.opacities = s.opacities * dama::render::antialiasing_factor(b.means, b.quats, b.scales,
-                                                                     cam, on.near_plane);
-  const auto a = dama::render::rasterize(s, cam, on);
-  const auto c = dama::render::rasterize(scaled, cam, off);
-  EXPECT_TRUE(at::equal(a.features, c.features));
-  EXPECT_TRUE(at::equal(a.alpha, c.alpha));
-  EXPECT_FALSE(at::equal(a.alpha, dama::render::rasterize(s, cam, off).alpha));
+  for (const double var : {dama::render::kAntialiasVariance, 0.2}) {
+    RasterSettings on;
+    on.antialiased = true;
+    on.antialias_variance = var;
+    Splats scaled = s;
+    scaled.opacities = s.opacities * dama::render::antialiasing_factor(b.means, b.quats, b.scales,
+                                                                       cam, on.near_plane, var);
+    const auto a = dama::render::rasterize(s, cam, on);
+    const auto c = dama::render::rasterize(scaled, cam, off);
+    EXPECT_TRUE(at::equal(a.features, c.features)) << "variance " << var;
+    EXPECT_TRUE(at::equal(a.alpha, c.alpha)) << "variance " << var;
+    EXPECT_FALSE(at::equal(a.alpha, dama::render::rasterize(s, cam, off).alpha));
+  }
+  RasterSettings bad;
+  bad.antialias_variance = 0;
+  EXPECT_THROW(dama::render::rasterize(s, cam, bad), dama::Error);
 }

@@ -6,6 +6,7 @@
 #include <torch/torch.h>
 
 #include <climits>
+#include <cmath>
 #include <cstring>
 
 #include "dama/core/error.h"
@@ -263,12 +264,14 @@ int64_t validate_splats(const Splats& s, const RasterSettings& settings) {
           "settings.near_plane", "needs 0 < near_plane < far_plane");
   require(settings.tile_size >= 1 && settings.tile_size <= 64, "settings.tile_size",
           "must be in [1, 64]");
+  require(std::isfinite(settings.antialias_variance) && settings.antialias_variance > 0,
+          "settings.antialias_variance", "must be a finite number > 0");
   return C;
 }
 
 at::Tensor antialiasing_factor(const at::Tensor& means, const at::Tensor& quats,
                                const at::Tensor& scales, const geometry::Camera& camera,
-                               double near_plane) {
+                               double near_plane, double variance) {
   const auto dtype = means.scalar_type();
   const auto w2c = at::tensor(at::ArrayRef<double>(camera.world_to_camera.data(), 16), at::kDouble)
                        .view({4, 4})
@@ -284,10 +287,9 @@ at::Tensor antialiasing_factor(const at::Tensor& means, const at::Tensor& quats,
   const auto row0 = camera.fx() * dx + camera.K[1] * dy;  // (N,2)
   const auto row1 = camera.fy() * dy;
   const auto det = row0.select(1, 0) * row1.select(1, 1) - row0.select(1, 1) * row1.select(1, 0);
-  const double var = 1.0 / cpu::kFilterInvSq;
-  const auto a = geometry::squared_lengths(row0) + var,
+  const auto a = geometry::squared_lengths(row0) + variance,
              b = row0.select(1, 0) * row1.select(1, 0) + row0.select(1, 1) * row1.select(1, 1),
-             c = geometry::squared_lengths(row1) + var;
+             c = geometry::squared_lengths(row1) + variance;
   return det.abs() / (a * c - b * b).sqrt();
 }
 
@@ -298,9 +300,9 @@ at::Tensor opacities_to_draw(const Splats& splats, const geometry::Camera& camer
   const at::Tensor o = splats.opacities.reshape({splats.means.size(0)});
   if (!settings.antialiased) return o.contiguous();
   // In double whatever the splats' dtype (as the kernels project), then rounded once.
-  const auto factor =
-      antialiasing_factor(splats.means.to(at::kDouble), splats.quats.to(at::kDouble),
-                          splats.scales.to(at::kDouble), camera, settings.near_plane);
+  const auto factor = antialiasing_factor(
+      splats.means.to(at::kDouble), splats.quats.to(at::kDouble), splats.scales.to(at::kDouble),
+      camera, settings.near_plane, settings.antialias_variance);
   return (o * factor.to(o.scalar_type())).contiguous();
 }
 

@@ -23,6 +23,10 @@ struct Splats {
   at::Tensor features;   // (N,C), C ≥ 1: RGB, label probabilities, indicator channels...
 };
 
+// σ² (px²) of the anti-aliasing factor: three times the low-pass filter's 1/8, measured on the
+// synthetic subjects (docs/rasterizer.md).
+constexpr double kAntialiasVariance = 3.0 / 8;
+
 struct RasterSettings {
   at::Tensor background;     // (C), or undefined = zeros
   float near_plane = 0.01f;  // splats whose centre depth is outside [near, far] are culled
@@ -32,15 +36,17 @@ struct RasterSettings {
   // low-pass filter does not enlarge the coverage of sub-pixel and edge-on splats (which widens
   // every silhouette); false: the classic 2DGS rule. Differentiable through the factor.
   bool antialiased = true;
+  double antialias_variance = kAntialiasVariance;  // σ² of the factor, px²
 };
 
 // The factor |det J| / sqrt(det(J Jᵀ + σ² I)) per splat, J the (2,2) Jacobian of the splat's
-// (u,v) → pixel map at its centre and σ² the low-pass filter's variance (mip-splatting's 3D
-// filter, for surfels): 1 for splats much larger than a pixel, → 0 edge-on. means (N,3),
-// quats (N,4), scales (N,2) → (N), in their dtype; differentiable.
+// (u,v) → pixel map at its centre (mip-splatting's 3D filter, for surfels): 1 for splats much
+// larger than a pixel, → 0 edge-on. means (N,3), quats (N,4), scales (N,2) → (N), in their
+// dtype; differentiable. variance: σ² in px² (docs/rasterizer.md: why not the low-pass filter's
+// own 1/8).
 at::Tensor antialiasing_factor(const at::Tensor& means, const at::Tensor& quats,
                                const at::Tensor& scales, const geometry::Camera& camera,
-                               double near_plane);
+                               double near_plane, double variance = kAntialiasVariance);
 
 struct RenderResult {
   at::Tensor features;      // (H,W,C) Σ w c + T_final · background

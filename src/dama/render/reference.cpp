@@ -74,7 +74,7 @@ DenseSplats project_dense(const Splats& s, const geometry::Camera& cam,
       return (m.select(1, k) * w2 - m.select(1, 2) * mw.select(1, k)) / (w2 * w2);
     };
     const Tensor j00 = jac(mu, 0), j01 = jac(mu, 1), j10 = jac(mv, 0), j11 = jac(mv, 1);
-    const double var = 1.0 / 8;  // the low-pass filter's σ² (px²)
+    const double var = settings.antialias_variance;
     const Tensor a = j00 * j00 + j01 * j01 + var, c = j10 * j10 + j11 * j11 + var,
                  b = j00 * j10 + j01 * j11;
     opacity = opacity * (j00 * j11 - j01 * j10).abs() / (a * c - b * b).sqrt();
