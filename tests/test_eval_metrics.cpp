@@ -115,7 +115,7 @@ TEST(Metrics, SilhouetteCoverageCountsBothWaysAgainstTheTrueSilhouette) {
   rendered[3][3] = 0;                                  // and one in the skin
   eval::SilhouetteError s;
   EXPECT_EQ(s.covered_outside_percent(), 0.0);
-  s.add_coverage(rendered, truth);
+  s.add_coverage(rendered > 0, truth, rendered);
   EXPECT_NEAR(s.covered_outside_percent(), 100.0 * 7 / 36, 1e-12);
   EXPECT_NEAR(s.uncovered_inside_percent(), 100.0 * 3 / 36, 1e-12);
   EXPECT_NEAR(s.covered_outside_percent(kUpper), 100.0 * 6 / 36, 1e-12);
@@ -123,9 +123,16 @@ TEST(Metrics, SilhouetteCoverageCountsBothWaysAgainstTheTrueSilhouette) {
   EXPECT_EQ(s.covered_outside_percent(kHair), 0.0);
   EXPECT_NEAR(s.uncovered_inside_percent(kUpper), 100.0 * 2 / 36, 1e-12);
   EXPECT_NEAR(s.uncovered_inside_percent(kSkin), 100.0 * 1 / 36, 1e-12);
-  s.add_coverage(truth, truth);  // a perfect second view halves every share
+  s.add_coverage(truth > 0, truth, truth);  // a perfect second view halves every share
   EXPECT_NEAR(s.covered_outside_percent(), 100.0 * 7 / 72, 1e-12);
   EXPECT_NEAR(s.uncovered_inside_percent(kSkin), 100.0 * 1 / 72, 1e-12);
-  EXPECT_THROW(s.add_coverage(rendered.slice(0, 0, 6), truth), Error);
-  EXPECT_THROW(s.add_coverage(rendered.clone().fill_(kNumLabels), truth), Error);
+  // Without rendered labels (plain 2DGS) the totals hold and the shares go to label 0.
+  eval::SilhouetteError unlabelled;
+  unlabelled.add_coverage(rendered > 0, truth);
+  EXPECT_NEAR(unlabelled.covered_outside_percent(), 100.0 * 7 / 36, 1e-12);
+  EXPECT_NEAR(unlabelled.covered_outside_percent(0), 100.0 * 7 / 36, 1e-12);
+  EXPECT_EQ(unlabelled.covered_outside_percent(kUpper), 0.0);
+  EXPECT_NEAR(unlabelled.uncovered_inside_percent(kUpper), 100.0 * 2 / 36, 1e-12);
+  EXPECT_THROW(s.add_coverage(rendered.slice(0, 0, 6) > 0, truth, rendered), Error);
+  EXPECT_THROW(s.add_coverage(rendered > 0, truth, rendered.clone().fill_(kNumLabels)), Error);
 }

@@ -4,6 +4,7 @@
 #include <torch/torch.h>
 
 #include <cmath>
+#include <vector>
 
 #include "dama/core/error.h"
 #include "dama/geometry/camera.h"
@@ -150,4 +151,60 @@ TEST(Antialiasing, RasterizeScalesTheOpacitiesByTheFactor) {
   RasterSettings bad;
   bad.antialias_variance = 0;
   EXPECT_THROW(dama::render::rasterize(s, cam, bad), dama::Error);
+}
+
+namespace {
+
+// Half the excess width (px) of the α > 0.5 cover of a cylinder (radius 5 cm, axis y) tiled
+// with round surfels tangent to it (σ 6 mm, spaced 2σ, opacity 0.999), seen side-on from 2.5 m
+// at 256² (8.8 mm pixels), over its true projected width; mean over 8 sub-pixel camera shifts.
+double cylinder_rim_overshoot(const RasterSettings& settings) {
+  const double radius = 0.05, sigma = 0.006, spacing = 2 * sigma, distance = 2.5;
+  const int around = static_cast<int>(2 * M_PI * radius / spacing), along = 30, res = 256;
+  std::vector<double> means, frames;
+  for (int i = 0; i < around; ++i) {
+    const double t = 2 * M_PI * i / around, c = std::cos(t), s = std::sin(t);
+    for (int j = 0; j < along; ++j) {
+      means.insert(means.end(),
+                   {radius * s, (j + 0.5 * (i % 2) - along / 2.0) * spacing, radius * c});
+      frames.insert(frames.end(), {c, 0, s, 0, 1, 0, -s, 0, c});  // columns: u, v, normal
+    }
+  }
+  const auto n = static_cast<std::int64_t>(means.size() / 3);
+  const Splats splats{
+      at::tensor(means, at::kDouble).view({n, 3}).to(at::kFloat),
+      dama::geometry::matrix_to_quat(at::tensor(frames, at::kDouble).view({n, 3, 3}))
+          .to(at::kFloat),
+      at::full({n, 2}, sigma, at::kFloat), at::full({n}, 0.999, at::kFloat),
+      at::ones({n, 1}, at::kFloat)};
+  double covered = 0, fx = 0;
+  constexpr int kShifts = 8;
+  for (int k = 0; k < kShifts; ++k) {
+    fx = dama::geometry::look_at({0, 0, distance}, {0, 0, 0}, {0, 1, 0}, 48.5, res, res).fx();
+    const double dx = static_cast<double>(k) / kShifts * distance / fx;
+    const Camera cam =
+        dama::geometry::look_at({dx, 0, distance}, {dx, 0, 0}, {0, 1, 0}, 48.5, res, res);
+    const auto alpha = dama::render::rasterize(splats, cam, settings).alpha;
+    covered += (alpha.slice(0, res / 2 - 10, res / 2 + 10).squeeze(-1) > 0.5)
+                   .sum(1)
+                   .to(at::kDouble)
+                   .mean()
+                   .item<double>();
+  }
+  const double true_width =
+      2 * radius / std::sqrt(1 - std::pow(radius / distance, 2)) * fx / distance;
+  return (covered / kShifts - true_width) / 2;
+}
+
+}  // namespace
+
+// The default variance keeps a shell of tangent surfels from rendering wider than its surface
+// (scripts/rim_overshoot.py measures the same for more cases); the filter's own 1/8 does not.
+TEST(Antialiasing, DefaultVarianceKeepsASurfelShellWithinItsSilhouette) {
+  RasterSettings filter_variance;
+  filter_variance.antialias_variance = 1.0 / 8;
+  EXPECT_GT(cylinder_rim_overshoot(filter_variance), 0.05);
+  const double overshoot = cylinder_rim_overshoot(RasterSettings{});
+  EXPECT_LT(overshoot, 0.0);
+  EXPECT_GT(overshoot, -0.3);
 }

@@ -70,12 +70,13 @@ void bind_rasterize(py::module_& m) {
       "rasterize",
       [](const at::Tensor& means, const at::Tensor& quats, const at::Tensor& scales,
          const at::Tensor& opacities, const at::Tensor& features, const geometry::Camera& camera,
-         std::optional<at::Tensor> background, bool antialiased, float near_plane, float far_plane,
-         int tile_size) {
+         std::optional<at::Tensor> background, bool antialiased, double antialias_variance,
+         float near_plane, float far_plane, int tile_size) {
         render::Splats splats{means, quats, scales, opacities, features};
         render::RasterSettings settings;
         if (background) settings.background = *background;
         settings.antialiased = antialiased;
+        settings.antialias_variance = antialias_variance;
         settings.near_plane = near_plane;
         settings.far_plane = far_plane;
         settings.tile_size = tile_size;
@@ -92,7 +93,8 @@ void bind_rasterize(py::module_& m) {
       "(float32 or float64), CPU. Returns features (H,W,C), alpha, depth, median_depth (H,W,1) "
       "and normals (H,W,3).",
       "means"_a, "quats"_a, "scales"_a, "opacities"_a, "features"_a, "camera"_a,
-      "background"_a = py::none(), "antialiased"_a = true, "near_plane"_a = 0.01f,
+      "background"_a = py::none(), "antialiased"_a = true,
+      "antialias_variance"_a = render::kAntialiasVariance, "near_plane"_a = 0.01f,
       "far_plane"_a = 1e4f, "tile_size"_a = 16);
 }
 

@@ -173,7 +173,7 @@ EvalResult evaluate(const avatar::LayeredAvatar& avatar, const fs::path& data,
       confusion.add(render.labels, mask);
       if (!r.silhouette) r.silhouette.emplace();
       r.silhouette->add(render.rgb, truth, mask > 0);
-      r.silhouette->add_coverage(render.labels, mask);
+      r.silhouette->add_coverage(render.alpha.squeeze(-1) > 0.5, mask, render.labels);
     }
     if (!o.renders_dir.empty()) {
       io::write_png(fs::path(o.renders_dir) / (cam.name + "_rgb.png"), render.rgb);

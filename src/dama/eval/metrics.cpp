@@ -66,17 +66,22 @@ double count_of(const std::vector<std::int64_t>& counts, int label) {
 
 }  // namespace
 
-void SilhouetteError::add_coverage(const at::Tensor& rendered, const at::Tensor& truth) {
-  require(rendered.sizes() == truth.sizes() && rendered.dim() == 2, "silhouette coverage",
-          "rendered labels and mask differ in size");
-  const at::Tensor r = rendered.to(at::kLong), t = truth.to(at::kLong);
-  require(r.min().item<std::int64_t>() >= 0 && r.max().item<std::int64_t>() < kNumLabels &&
-              t.min().item<std::int64_t>() >= 0 && t.max().item<std::int64_t>() < kNumLabels,
-          "silhouette coverage", "a label outside 0.." + std::to_string(kNumLabels - 1));
-  const at::Tensor covered = r > 0, inside = t > 0;
+void SilhouetteError::add_coverage(const at::Tensor& covered, const at::Tensor& truth,
+                                   const at::Tensor& rendered) {
+  require(covered.sizes() == truth.sizes() && covered.dim() == 2 &&
+              (!rendered.defined() || rendered.sizes() == truth.sizes()),
+          "silhouette coverage", "coverage, rendered labels and mask differ in size");
+  const at::Tensor t = truth.to(at::kLong);
+  const at::Tensor r = rendered.defined() ? rendered.to(at::kLong) : at::zeros_like(t);
+  for (const auto* labels : {&t, &r}) {
+    require(
+        labels->min().item<std::int64_t>() >= 0 && labels->max().item<std::int64_t>() < kNumLabels,
+        "silhouette coverage", "a label outside 0.." + std::to_string(kNumLabels - 1));
+  }
+  const at::Tensor c = covered.to(at::kBool), inside = t > 0;
   foreground_ += inside.sum().item<std::int64_t>();
-  accumulate(covered_outside_, label_counts(r, covered.logical_and(inside.logical_not())));
-  accumulate(uncovered_inside_, label_counts(t, inside.logical_and(covered.logical_not())));
+  accumulate(covered_outside_, label_counts(r, c.logical_and(inside.logical_not())));
+  accumulate(uncovered_inside_, label_counts(t, inside.logical_and(c.logical_not())));
 }
 
 double SilhouetteError::covered_outside_percent() const {

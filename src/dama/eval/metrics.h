@@ -19,11 +19,14 @@ class SilhouetteError {
   explicit SilhouetteError(int band_px = 2) : band_px_(band_px) {}
   // image, reference: (H,W,3) in [0,1]; foreground: (H,W) bool, the true silhouette.
   void add(const at::Tensor& image, const at::Tensor& reference, const at::Tensor& foreground);
-  // Coverage of the true silhouette: rendered (H,W) integer, the label the render shows at each
-  // pixel (0 where its accumulated α ≤ 0.5); truth (H,W) integer, the true label mask (0:
-  // background). A render whose outline is too wide covers true background; one too narrow
-  // leaves true foreground uncovered. Labels in [0, kNumLabels).
-  void add_coverage(const at::Tensor& rendered, const at::Tensor& truth);
+  // Coverage of the true silhouette: covered (H,W) bool, the pixels the render covers (its
+  // accumulated α > 0.5); truth (H,W) integer, the true label mask (0: background); rendered
+  // (H,W) integer or undefined, the label the render shows at each pixel, for the per-label
+  // shares (a render without labels counts its covered pixels under label 0). A render whose
+  // outline is too wide covers true background; one too narrow leaves true foreground uncovered.
+  // Labels in [0, kNumLabels).
+  void add_coverage(const at::Tensor& covered, const at::Tensor& truth,
+                    const at::Tensor& rendered = {});
   int band_px() const { return band_px_; }
   // Of the true silhouette's pixels (in %): covered pixels outside it, uncovered ones inside;
   // with a label, only the covered pixels the render shows with it / the uncovered pixels whose
