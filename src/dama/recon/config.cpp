@@ -78,6 +78,10 @@ ReconConfig preset_config(const std::string& name) {
     // Garment surfels of ~0.75 px (8 mm pixels at 256² and a 2.2 m rig): anti-aliased, thinner
     // ones are drawn translucent (docs/reconstruction.md).
     c.stage3.thin_scale = 0.006;
+    // The mask term at 0.1 instead of the authors' 10: the colour term on a random background
+    // sees the outline too, and a strong mask term held the garments inside their surface
+    // (measured on the synthetic subjects, docs/reconstruction.md).
+    c.stage3.lambda_mask = 0.1;
     return c;
   }
   if (name == "test") {
