@@ -6,6 +6,7 @@ option(DAMA_BUILD_BENCH "Build the Google Benchmark benches" ON)
 set(DAMA_CUDA "AUTO" CACHE STRING "Build the CUDA rasterizer backend: AUTO, ON or OFF")
 set(DAMA_PYTHON "AUTO" CACHE STRING
     "Build the Python module (pybind11-dev and python3-torch): AUTO, ON or OFF")
+option(DAMA_FUZZ "Build the libFuzzer targets of fuzz/ (clang; scripts/fuzz.sh)" OFF)
 
 if(NOT CMAKE_BUILD_TYPE AND NOT CMAKE_CONFIGURATION_TYPES)
   set(CMAKE_BUILD_TYPE Release CACHE STRING "Build type" FORCE)
@@ -49,10 +50,20 @@ add_compile_options(-Wall -Wextra -Wno-unused-parameter -Wno-sign-compare)
 # Every object is position independent, so that the module libraries also link into the Python
 # extension; one flag for every target keeps the shared precompiled header valid for all.
 add_compile_options(-fPIC)
-# at::parallel_for is a header template whose `#pragma omp parallel` is compiled into dama's own
-# objects: without OpenMP there (libtorch's own libgomp), every dama kernel runs on one thread.
-find_package(OpenMP REQUIRED COMPONENTS CXX)
-link_libraries(OpenMP::OpenMP_CXX)
+if(DAMA_FUZZ)
+  if(NOT CMAKE_CXX_COMPILER_ID STREQUAL "Clang")
+    message(FATAL_ERROR "DAMA_FUZZ=ON needs clang (libFuzzer): CXX=clang++-14")
+  endif()
+  add_compile_options(-fsanitize=fuzzer-no-link,address,undefined -fno-omit-frame-pointer -g1
+                      -Wno-unknown-pragmas)
+  add_link_options(-fsanitize=address,undefined)
+else()
+  # at::parallel_for is a header template whose `#pragma omp parallel` is compiled into dama's own
+  # objects: without OpenMP there (libtorch's own libgomp), every dama kernel runs on one thread.
+  # (Not in the fuzzing build: clang's OpenMP runtime is not libtorch's, and readers run serially.)
+  find_package(OpenMP REQUIRED COMPONENTS CXX)
+  link_libraries(OpenMP::OpenMP_CXX)
+endif()
 include(cmake/dama_module.cmake)
 
 # One precompiled libtorch header, reused by every module that includes libtorch.
@@ -86,4 +97,7 @@ if(DAMA_BUILD_TESTS)
 endif()
 if(DAMA_BUILD_BENCH)
   add_subdirectory(bench)
+endif()
+if(DAMA_FUZZ)
+  add_subdirectory(fuzz)
 endif()

@@ -4,6 +4,7 @@
 #   scripts/setup.sh            install + configure + build (Release)
 #   DAMA_BUILD_DIR=dir scripts/setup.sh   build elsewhere
 #   DAMA_SETUP_NO_BUILD=1 scripts/setup.sh   install only
+#   DAMA_SETUP_EXTRA_PACKAGES="clang-14 ..." scripts/setup.sh   more Debian packages (scripts/fuzz.sh)
 set -euo pipefail
 cd "$(dirname "$0")/.."
 
@@ -15,6 +16,8 @@ packages=(
   python3-numpy
   python3-dev python3-torch pybind11-dev python3-pytest
 )
+# shellcheck disable=SC2206  # a space-separated list of package names
+packages+=(${DAMA_SETUP_EXTRA_PACKAGES:-})
 # Node.js for the viewer's packages (npm ci) and its browser test; Debian's unless one is there.
 command -v npm > /dev/null || packages+=(nodejs npm)
 

@@ -281,6 +281,15 @@ TEST(PlyCorrupt, BadHeadersNamed) {
   expect_bad("noxyz.ply",
              "ply\nformat ascii 1.0\nelement vertex 1\nproperty float x\nend_header\n1\n", "'y'");
   expect_bad("empty.ply", "", "empty");
+  // Found by fuzzing: a second 'vertex' element doubled the x column beside the others.
+  expect_bad("twice.ply",
+             "ply\nformat ascii 1.0\nelement vertex 1\nproperty float x\nelement vertex 1\n"
+             "property float x\nproperty float y\nproperty float z\nend_header\n0\n0 0 0\n",
+             "element 'vertex' declared twice");
+  expect_bad("xx.ply",
+             "ply\nformat ascii 1.0\nelement vertex 1\nproperty float x\nproperty float x\n"
+             "property float y\nproperty float z\nend_header\n0 0 0 0\n",
+             "property 'x' of element 'vertex' declared twice");
 }
 
 TEST(PlyCorrupt, BadAsciiValuesAndIndicesNamed) {

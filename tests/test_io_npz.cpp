@@ -395,6 +395,11 @@ TEST(NpyCorrupt, TruncatedBadMagicAndBadHeaderNamed) {
   dtype.replace(dtype.find("<f8"), 3, "<c8");
   test::write_bytes(dir / "complex.npy", dtype);
   EXPECT_DAMA_ERROR(io::read_npy(dir / "complex.npy"), "complex.npy");
+  // Found by fuzzing: a version-2 header length of 60 MB in a short file was allocated first.
+  const std::string long_header =
+      std::string("\x93NUMPY\x02\x00", 8) + std::string("\x00\x00\x94\x03", 4) + bytes.substr(10);
+  test::write_bytes(dir / "long_header.npy", long_header);
+  EXPECT_DAMA_ERROR(io::read_npy(dir / "long_header.npy"), "truncated npy header");
   std::string extra = bytes + "junk";
   test::write_bytes(dir / "extra.npy", extra);
   EXPECT_DAMA_ERROR(io::read_npy(dir / "extra.npy"), "extra.npy");

@@ -358,6 +358,12 @@ Header read_header(const ReadFn& read, const std::string& source, const std::str
     throw Error(source, prefix(what) + "unsupported npy format version " + std::to_string(major));
   }
   if (len > (1u << 26)) throw Error(source, prefix(what) + "implausible npy header length");
+  const std::uint64_t header_bytes = sizeof start + (major == 1 ? 2 : 4) + len;
+  if (total_bytes != kUnknownSize && header_bytes > total_bytes) {
+    throw Error(source, prefix(what) + "truncated npy header: its length field says " +
+                            std::to_string(len) + " bytes, the file holds " +
+                            std::to_string(total_bytes) + " in all");
+  }
   std::string text(len, '\0');
   read_exact(read, text.data(), len, source, what, "npy header");
   Header h = HeaderParser(text, source, what).parse();
@@ -366,7 +372,6 @@ Header read_header(const ReadFn& read, const std::string& source, const std::str
   }
   parse_descr(h, source, what);
   if (total_bytes != kUnknownSize && h.kind != 'O') {
-    const std::uint64_t header_bytes = sizeof start + (major == 1 ? 2 : 4) + len;
     const std::uint64_t available = total_bytes > header_bytes ? total_bytes - header_bytes : 0;
     // Dimension by dimension, so that a huge shape cannot overflow the product.
     const bool empty = std::find(h.shape.begin(), h.shape.end(), 0) != h.shape.end();

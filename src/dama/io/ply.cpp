@@ -296,6 +296,7 @@ PlyHeader read_ply_header(const fs::path& path) {
       char* end = nullptr;
       const long long count = std::strtoll(w[2].c_str(), &end, 10);
       if (*end != '\0' || count < 0) bad("bad element count '" + w[2] + "'");
+      if (header.find(w[1])) bad("element '" + w[1] + "' declared twice");
       header.elements.push_back({w[1], count, {}});
     } else if (w[0] == "property") {
       if (header.elements.empty()) bad("property before any element");
@@ -312,7 +313,11 @@ PlyHeader read_ply_header(const fs::path& path) {
       } else {
         bad("malformed property line");
       }
-      header.elements.back().properties.push_back(prop);
+      PlyElement& element = header.elements.back();
+      if (element.find(prop.name)) {
+        bad("property '" + prop.name + "' of element '" + element.name + "' declared twice");
+      }
+      element.properties.push_back(prop);
     } else {
       bad("unknown keyword '" + w[0] + "'");
     }

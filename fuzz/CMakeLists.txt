@@ -1,0 +1,17 @@
+# libFuzzer targets, one per reader (scripts/fuzz.sh builds and runs them; clang only).
+# The whole build is compiled with -fsanitize=fuzzer-no-link,address,undefined (top level).
+set(fuzz_targets npz npy ply_mesh splat_ply obj image body_params amass gltf dataset)
+set(module_gltf dama_importer)
+set(module_body_params dama_body)
+set(module_amass dama_body)
+foreach(t ${fuzz_targets})
+  add_executable(fuzz_${t} fuzz_${t}.cpp)
+  if(NOT module_${t})
+    set(module_${t} dama_io)
+  endif()
+  target_link_libraries(fuzz_${t} PRIVATE ${module_${t}})
+  target_link_options(fuzz_${t} PRIVATE -fsanitize=fuzzer,address,undefined)
+  target_precompile_headers(fuzz_${t} REUSE_FROM dama_pch)
+endforeach()
+list(TRANSFORM fuzz_targets PREPEND fuzz_)
+add_custom_target(fuzz_all DEPENDS ${fuzz_targets})

@@ -1,0 +1,87 @@
+#!/usr/bin/env bash
+# Builds the libFuzzer targets of fuzz/ (clang-14, -fsanitize=fuzzer,address,undefined, in
+# build-fuzz/, apart from the normal build) and runs each for SECONDS from a seed corpus of files
+# written by dama's own writers (a tiny `dama synth` dataset with its GLB, a `test`-preset avatar,
+# a body OBJ, a JPEG montage, an AMASS motion). Corpora grow in build-fuzz/corpus/<target>/;
+# a crashing input is kept as build-fuzz/crashes/<target>-crash-<sha1>.
+#   scripts/fuzz.sh [SECONDS] [TARGET...]   (default 60 s each, every target)
+# Prints per target: seconds, executions, executions/s, crashes; exits 1 if any target crashed.
+set -euo pipefail
+cd "$(dirname "$0")/.."
+seconds="${1:-60}"
+shift || true
+all=(npz npy ply_mesh splat_ply obj image body_params amass gltf dataset)
+targets=("${@:-${all[@]}}")
+
+build_dir="${DAMA_FUZZ_DIR:-build-fuzz}"
+seeds="$build_dir/seeds"
+# The normal build (its dama writes the seeds) only when the seeds are still to be made.
+[ -f "$seeds/.complete" ] && no_build=1 || no_build=0
+DAMA_SETUP_NO_BUILD=$no_build DAMA_SETUP_EXTRA_PACKAGES="clang-14 libclang-rt-14-dev" \
+  scripts/setup.sh > /dev/null
+dama="$PWD/build/apps/dama/dama"
+if [ ! -f "$build_dir/CMakeCache.txt" ]; then
+  CXX=clang++-14 cmake -S . -B "$build_dir" -DCMAKE_BUILD_TYPE=Release -DDAMA_FUZZ=ON \
+    -DDAMA_BUILD_TESTS=OFF -DDAMA_BUILD_BENCH=OFF -DDAMA_PYTHON=OFF > /dev/null
+fi
+cmake --build "$build_dir" --target fuzz_all -j "$(nproc)"
+
+if [ ! -f "$seeds/.complete" ]; then
+  rm -rf "$seeds" && mkdir -p "$seeds"
+  w="$(mktemp -d)"
+  trap 'rm -rf "$w"' EXIT
+  "$dama" --quiet synth --subject 0 --res 24 --train-views 2 --test-views 1 --samples 64 \
+    --supersample 1 --body-faces 2000 --export-glb --out "$w/data"
+  "$dama" --quiet --threads 1 reconstruct --data "$w/data" --out "$w/avatar" --preset test
+  "$dama" --quiet body --faces 2000 --out "$w/body.obj"
+  "$dama" --quiet body --faces 2000 --out "$w/body.ply"
+  "$dama" --quiet montage --out "$w/montage.jpg" "$w/data/images/train_000.png"
+  /usr/bin/python3 scripts/example_motion.py "$w/motion.npz" --frames 4
+  /usr/bin/python3 - "$w/data/body.npz" "$w/body.json" << 'PY'
+import json, sys
+import numpy as np
+z = np.load(sys.argv[1])
+json.dump({k: (z[k].tolist() if z[k].dtype.kind != "U" else str(z[k])) for k in z.files},
+          open(sys.argv[2], "w"))
+PY
+  for t in "${all[@]}"; do mkdir -p "$seeds/$t"; done
+  cp "$w/data/body.npz" "$w/avatar/face_labels.npz" "$w/avatar/layers/hair.npz" "$seeds/npz/"
+  cp "$w/data/gt/face_labels.npy" "$seeds/npy/"
+  cp "$w/body.ply" "$w/data/gt/samples_hair.ply" "$seeds/ply_mesh/"
+  cp "$w/avatar/export/canonical/hair.ply" "$seeds/splat_ply/"
+  cp "$w/body.obj" "$seeds/obj/"
+  cp "$w/data/images/train_000.png" "$seeds/image/rgba.png"
+  cp "$w/data/masks/train_000.png" "$seeds/image/mask.png"
+  cp "$w/montage.jpg" "$seeds/image/"
+  cp "$w/data/body.npz" "$w/body.json" "$seeds/body_params/"
+  cp "$w/motion.npz" "$seeds/amass/"
+  cp "$w/data/subject.glb" "$seeds/gltf/"
+  cp "$w/data/scene.json" "$seeds/dataset/"
+  cp -r "$w/data" "$seeds/dataset_folder"
+  touch "$seeds/.complete"
+fi
+export DAMA_FUZZ_DATASET="$PWD/$seeds/dataset_folder"
+
+mkdir -p "$build_dir/crashes" "$build_dir/logs"
+printf '| target | seconds | executions | executions/s | crashes |\n| --- | ---: | ---: | ---: | ---: |\n'
+failed=0
+for t in "${targets[@]}"; do
+  corpus="$build_dir/corpus/$t"
+  mkdir -p "$corpus"
+  log="$build_dir/logs/$t.log"
+  before=$(find "$build_dir/crashes" -name "$t-*" | wc -l)
+  rc=0
+  "$build_dir/fuzz/fuzz_$t" -max_total_time="$seconds" -rss_limit_mb=2048 -malloc_limit_mb=1024 \
+    -timeout=10 -print_final_stats=1 -artifact_prefix="$build_dir/crashes/$t-" \
+    "$corpus" "$seeds/$t" > "$log" 2>&1 || rc=$?
+  crashes=$(($(find "$build_dir/crashes" -name "$t-*" | wc -l) - before))
+  execs=$(sed -n 's/^stat::number_of_executed_units: *//p' "$log" | tail -1)
+  took=$(sed -n 's/^Done [0-9]* runs in \([0-9]*\) second.*/\1/p' "$log" | tail -1)
+  printf '| %s | %s | %s | %s | %s |\n' "$t" "${took:-$seconds}" "${execs:-0}" \
+    "$(( ${execs:-0} / (${took:-$seconds} > 0 ? ${took:-$seconds} : 1) ))" "$crashes"
+  if [ "$rc" -ne 0 ] || [ "$crashes" -gt 0 ]; then
+    failed=1
+    echo "fuzz: $t failed (exit $rc); see $log" >&2
+  fi
+done
+exit $failed
