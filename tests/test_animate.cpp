@@ -53,22 +53,25 @@ std::vector<body::BodyParams> press_together(int frames, float hip, float should
 
 }  // namespace
 
-TEST(Animate, PosesThatPressBodyPartsTogetherKeepGaussiansOutOfTheBody) {
+// Poses `seq` a three-layer avatar frame by frame; returns the Gaussians inside the body (both
+// readings, summed over frames) as they are and after animate's per-frame clearance, which must
+// hold the layer order and leave a frame with nothing pressed in untouched.
+std::pair<std::int64_t, std::int64_t> inside_as_is_and_kept_clear(
+    const std::vector<body::BodyParams>& poses) {
   const auto a = dressed_avatar({"skin", "lower", "upper"});
-  const auto seq =
-      animate::make_pose_sequence(press_together(4, 0.06f, 1.2f), 30, a.body.params, "press");
-  std::int64_t inside_as_is = 0, inside_kept_clear = 0, lowered = 0;
+  const auto seq = animate::make_pose_sequence(poses, 30, a.body.params, "press");
+  std::int64_t as_is = 0, kept_clear = 0;
   for (std::size_t i = 0; i < seq.frames.size(); ++i) {
     SCOPED_TRACE("frame " + std::to_string(i));
     const model::PosedRig posed = model::pose_rig(small_rig(), seq.frames[i]);
     const eval::PoseCheck raw = eval::check_pose(a, small_rig(), posed);
-    inside_as_is += raw.body_exact.penetrating + raw.body_paper.penetrating;
+    as_is += raw.body_exact.penetrating + raw.body_paper.penetrating;
     const animate::PosedAvatar frame = animate::pose_avatar(a, posed);
-    lowered += frame.lowered;
     const eval::PoseCheck c = eval::check_pose(frame.avatar, small_rig(), posed);
-    inside_kept_clear += c.body_exact.penetrating + c.body_paper.penetrating;
+    EXPECT_EQ(c.body_exact.penetrating, 0);
+    EXPECT_EQ(c.body_paper.penetrating, 0);
+    kept_clear += c.body_exact.penetrating + c.body_paper.penetrating;
     EXPECT_DOUBLE_EQ(c.worst_layer_offset_violation(), 0.0);
-    // Nothing moves in a pose where nothing is pressed in.
     if (frame.lowered == 0) {
       for (std::size_t l = 0; l < a.layers.size(); ++l) {
         EXPECT_TRUE(torch::equal(frame.avatar.layers[l].gaussians.offset_raw,
@@ -76,16 +79,21 @@ TEST(Animate, PosesThatPressBodyPartsTogetherKeepGaussiansOutOfTheBody) {
       }
     }
   }
-  std::printf(
-      "Gaussians inside (both readings, all frames) as is: %lld, kept clear: %lld; "
-      "lowered: %lld\n",
-      static_cast<long long>(inside_as_is), static_cast<long long>(inside_kept_clear),
-      static_cast<long long>(lowered));
-  // These poses press Gaussians into the body when nothing is lowered; lowering removes about half.
-  // What remains is a garment Gaussian whose stacking base (the skin's offset, δ_min included)
-  // already reaches into the other thigh: stacking on positive offsets cannot go below it.
-  EXPECT_GT(inside_as_is, 10);
-  EXPECT_LT(inside_kept_clear, inside_as_is * 6 / 10);
+  std::printf("Gaussians inside (both readings, all frames) as is: %lld, kept clear: %lld\n",
+              static_cast<long long>(as_is), static_cast<long long>(kept_clear));
+  return {as_is, kept_clear};
+}
+
+TEST(Animate, ClosingTheLegsKeepsEveryGaussianOutOfTheBody) {
+  const auto [as_is, kept_clear] = inside_as_is_and_kept_clear(press_together(4, 0.06f, 0.f));
+  EXPECT_GT(as_is, 0);  // the pose does press garments into the other thigh
+  EXPECT_EQ(kept_clear, 0);
+}
+
+TEST(Animate, ArmsAgainstTheTorsoKeepEveryGaussianOutOfTheBody) {
+  const auto [as_is, kept_clear] = inside_as_is_and_kept_clear(press_together(4, 0.f, 1.45f));
+  EXPECT_GT(as_is, 0);
+  EXPECT_EQ(kept_clear, 0);
 }
 
 TEST(Animate, ElbowBendKeepsEveryLayerOutsideTheBodyAndInOrder) {

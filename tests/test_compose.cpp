@@ -44,6 +44,25 @@ at::Tensor overlap_margins(const avatar::LayeredAvatar& a, const std::string& in
 
 }  // namespace
 
+TEST(Compose, RestackWithReliefSetsUpperLayersOnTheLayerBelow) {
+  auto a = dressed_avatar({"skin", "lower", "upper"});
+  const auto s = own_surface(a);
+  avatar::restack(a, s, 0, s.delta_min);
+  // Each layer's base is the highest total offset below it less the face's δ_min (never below 0).
+  auto top = torch::zeros({s.faces.size(0)});
+  for (const auto& layer : a.layers) {
+    const auto& g = layer.gaussians;
+    const auto expected = (top - s.delta_min).clamp_min(0).index_select(0, g.face_id);
+    EXPECT_LT((g.offset_base - expected).abs().max().item<float>(), 1e-7f) << layer.name;
+    EXPECT_TRUE((model::offsets(g, s) > 0).all().item<bool>());
+    model::raise_face_maximum(top, g.face_id, model::offsets(g, s));
+  }
+  // Still above the layers below wherever they overlap.
+  EXPECT_GT(overlap_margins(a, "skin", "lower").min().item<float>(), 0.f);
+  EXPECT_GT(overlap_margins(a, "lower", "upper").min().item<float>(), 0.f);
+  EXPECT_GT(overlap_margins(a, "skin", "upper").min().item<float>(), 0.f);
+}
+
 TEST(Compose, TransferOntoAnIdenticalBodyReproducesTheSourceMeans) {
   auto source = dressed_avatar({"skin", "upper", "outer"});
   avatar::restack(source, own_surface(source), compose::kDefaultStackGap);

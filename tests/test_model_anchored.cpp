@@ -134,6 +134,44 @@ TEST(Anchored, MeanLiesOnItsFacesNormalPrism) {
             1e-9);
 }
 
+TEST(Anchored, NormalsOfFoldedFacesAreTiltedOutOfTheirPlane) {
+  const auto mesh = bumpy_sphere(2, 0.15, at::kDouble);
+  auto s = surface_of(mesh, false);
+  const auto face_n = mesh.face_normals();
+  // Fold face 0: its corners' normals lean under it, so their blend points into the body.
+  const auto corners = s.faces[0];
+  const auto tangent = (s.vertices[corners[1]] - s.vertices[corners[0]]);
+  const auto t = tangent / tangent.norm();
+  const auto down = -0.3 * face_n[0];
+  s.vertex_normals = s.vertex_normals.clone();
+  s.vertex_normals[corners[0]] = (t + down) / (t + down).norm();
+  s.vertex_normals[corners[1]] = (-t + down) / (-t + down).norm();
+  s.vertex_normals[corners[2]] = (t + down) / (t + down).norm();
+  auto g = random_gaussians(s, 400, 5);
+  g.face_id.slice(0, 0, 100).fill_(0);
+  const auto n = model::interpolated_normals(g, s);
+  const auto fn = face_n.index_select(0, g.face_id);
+  const auto elevation = (n * fn).sum(1);
+  const double tau = model::kMinNormalElevation;
+  EXPECT_GE(elevation.min().item<double>(), 0.98 * tau);
+  EXPECT_LT((n.norm(2, 1) - 1).abs().max().item<double>(), 1e-9);
+  // Where the plain blend already rises above the threshold it is the result, bit for bit.
+  const auto f = s.faces.index_select(0, g.face_id);
+  const auto b = model::barycentrics(g);
+  auto blend = torch::zeros_like(n);
+  for (int k = 0; k < 3; ++k) {
+    blend += b.select(1, k).unsqueeze(1) * s.vertex_normals.index_select(0, f.select(1, k));
+  }
+  blend = blend / blend.norm(2, 1, true);
+  const auto plain = (blend * fn).sum(1) >= tau;
+  EXPECT_LT((blend - n).index({plain}).abs().max().item<double>(), 1e-12);
+  EXPECT_GT(plain.sum().item<std::int64_t>(), 250);
+  // Face 0's Gaussians were folded under it, and now rise with their offsets.
+  EXPECT_TRUE(((blend * fn).sum(1).slice(0, 0, 100) < 0).all().item<bool>());
+  const auto height = ((model::means(g, s) - model::surface_points(g, s)) * fn).sum(1);
+  EXPECT_TRUE((height > 0).all().item<bool>());
+}
+
 TEST(Anchored, FreshGaussiansLieInTheirFacePlaneWithTheFaceFrame) {
   const auto mesh = bumpy_sphere(1, 0.0);
   const auto s = surface_of(mesh, true);

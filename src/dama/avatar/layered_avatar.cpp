@@ -204,7 +204,8 @@ void check_anchors(const LayeredAvatar& avatar, const model::BodyRig& rig,
   }
 }
 
-void restack(LayeredAvatar& avatar, const model::AnchorSurface& surface, double gap) {
+void restack(LayeredAvatar& avatar, const model::AnchorSurface& surface, double gap,
+             const at::Tensor& relief) {
   at::NoGradGuard no_grad;
   const std::int64_t nf = surface.faces.size(0);
   at::Tensor top = at::zeros({nf}, at::kFloat);      // largest total offset so far, per face
@@ -212,7 +213,9 @@ void restack(LayeredAvatar& avatar, const model::AnchorSurface& surface, double 
   for (auto& layer : avatar.layers) {
     auto& g = layer.gaussians;
     if (g.size() == 0) continue;
-    g.offset_base = (top + gap * covered).index_select(0, g.face_id).clone();
+    at::Tensor base = top + gap * covered;
+    if (relief.defined()) base = (base - relief * covered).clamp_min(0);
+    g.offset_base = base.index_select(0, g.face_id).clone();
     const auto total = model::offsets(g, surface);
     model::raise_face_maximum(top, g.face_id, total);
     covered.index_fill_(0, g.face_id, 1.f);
@@ -233,8 +236,10 @@ std::int64_t keep_clear_of_the_body(LayeredAvatar& avatar, const model::PosedRig
     restack(avatar, posed.surface);
   }
   // What is still inside sits on a stack that the layers below hold up (a garment over a skin
-  // that is itself clear): compress the whole stack on those faces.
+  // that is itself clear): compress the whole stack on those faces, the layers above the lowest
+  // resting on the layer below without a δ_min of their own.
   const auto& s = posed.surface;
+  auto relieved = at::zeros({s.faces.size(0)}, at::kBool);
   for (int round = 0; round < 2 * rounds; ++round) {
     auto pressed = at::zeros({s.faces.size(0)}, at::kBool);
     for (const auto& l : avatar.layers) {
@@ -246,7 +251,8 @@ std::int64_t keep_clear_of_the_body(LayeredAvatar& avatar, const model::PosedRig
     }
     if (!pressed.any().item<bool>()) break;
     for (auto& l : avatar.layers) total += model::halve_offsets_on_faces(l.gaussians, pressed);
-    restack(avatar, s);
+    relieved |= pressed;
+    restack(avatar, s, 0, s.delta_min * relieved);
   }
   return total;
 }

@@ -68,13 +68,18 @@ void check_anchors(const LayeredAvatar& avatar, const model::BodyRig& rig,
 // offset of the layers below it (REFERENCE.md §C "Stacking"), in the avatar's current order,
 // plus `gap` metres on faces that a lower layer covers (a cloth thickness: splats are composited
 // in the order of their centres' depths, which cannot separate layers a fraction of a surfel
-// apart).
-void restack(LayeredAvatar& avatar, const model::AnchorSurface& surface, double gap = 0);
+// apart). relief (F) float32, optional: metres taken off the base on those covered faces (never
+// below 0); keep_clear_of_the_body drops the upper layers' own δ_min this way where a stack is
+// pressed into the body (each layer still ends above the layers below it).
+void restack(LayeredAvatar& avatar, const model::AnchorSurface& surface, double gap = 0,
+             const at::Tensor& relief = {});
 
 // Lowers the Gaussians that their offsets carry into another body part of the posed body (one
 // inner thigh's garment into the other thigh, a sleeve pressed into the torso) along their own
 // rays until they are outside under both penetration readings (model::lower_into_clearance),
-// restacking after each round so that the layers above follow, up to `rounds` rounds. An avatar
+// restacking after each round so that the layers above follow, up to `rounds` rounds; then
+// compresses the stacks still pressed in: their free offsets halved, and the layers above the
+// lowest sitting directly on the layer below (without their own δ_min). An avatar
 // with nothing inside is left untouched. Returns how many Gaussians were lowered. In place.
 std::int64_t keep_clear_of_the_body(LayeredAvatar& avatar, const model::PosedRig& posed,
                                     int rounds = 4);

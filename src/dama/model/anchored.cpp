@@ -46,6 +46,12 @@ at::Tensor weighted_corners(const AnchoredGaussians& g, const AnchorSurface& s,
          b.select(1, 2).unsqueeze(1) * corner(g, s, per_vertex, 2);
 }
 
+// (N,3) unit normals of the Gaussians' faces: the third axis of the face frames.
+at::Tensor face_normals_of(const AnchoredGaussians& g, const AnchorSurface& s) {
+  return geometry::quat_rotate(s.face_quats.index_select(0, g.face_id),
+                               at::tensor({0.f, 0.f, 1.f}, s.face_quats.options()));
+}
+
 at::Tensor base_offset(const AnchoredGaussians& g) {
   return g.offset_base.defined() ? g.offset_base : at::zeros_like(g.offset_raw);
 }
@@ -64,9 +70,7 @@ at::Tensor offsets(const AnchoredGaussians& g, const AnchorSurface& s) {
       return g.offset_raw + base_offset(g);
     case MeanParam::kFree: {
       // Height of the free mean above its face's plane.
-      const auto n = geometry::quat_rotate(s.face_quats.index_select(0, g.face_id),
-                                           at::tensor({0.f, 0.f, 1.f}, g.local_xyz.options()));
-      return ((means(g, s) - surface_points(g, s)) * n).sum(1);
+      return ((means(g, s) - surface_points(g, s)) * face_normals_of(g, s)).sum(1);
     }
   }
   return {};
@@ -77,8 +81,16 @@ at::Tensor surface_points(const AnchoredGaussians& g, const AnchorSurface& s) {
 }
 
 at::Tensor interpolated_normals(const AnchoredGaussians& g, const AnchorSurface& s) {
-  const auto n = weighted_corners(g, s, s.vertex_normals);
-  return geometry::unit_vectors(n, 1e-12);
+  const auto n = geometry::unit_vectors(weighted_corners(g, s, s.vertex_normals), 1e-12);
+  // On a folded face (a crease the pose presses shut, a sliver at the crotch) the corners'
+  // normals can nearly cancel, and their blend runs along the face or under it: no offset would
+  // lift such a Gaussian off the body. Those are tilted towards the face normal.
+  const auto face_n = face_normals_of(g, s);
+  const auto elevation = (n * face_n).sum(1, true);
+  const auto low = elevation < kMinNormalElevation;
+  if (!low.any().item<bool>()) return n;
+  const auto tilted = geometry::unit_vectors(n + (kMinNormalElevation - elevation) * face_n, 1e-12);
+  return at::where(low, tilted, n);
 }
 
 at::Tensor means(const AnchoredGaussians& g, const AnchorSurface& s) {

@@ -57,9 +57,12 @@ struct GaussianGeometry {
 at::Tensor barycentrics(const AnchoredGaussians& g);                            // (N,3)
 at::Tensor offsets(const AnchoredGaussians& g, const AnchorSurface& surface);   // (N) total δ
 at::Tensor surface_points(const AnchoredGaussians& g, const AnchorSurface& s);  // (N,3) Σ b v
-at::Tensor interpolated_normals(const AnchoredGaussians& g, const AnchorSurface& s);  // (N,3) unit
-at::Tensor means(const AnchoredGaussians& g, const AnchorSurface& surface);           // (N,3)
-at::Tensor rotations(const AnchoredGaussians& g, const AnchorSurface& surface);       // (N,4)
+// (N,3) unit: normalize(Σ b_k n_k), tilted towards the face normal n_f where its elevation
+// n·n_f falls below kMinNormalElevation (folded faces), to at least 0.98 × that value.
+at::Tensor interpolated_normals(const AnchoredGaussians& g, const AnchorSurface& s);
+constexpr float kMinNormalElevation = 0.2f;                                      // cos 78.5°
+at::Tensor means(const AnchoredGaussians& g, const AnchorSurface& surface);      // (N,3)
+at::Tensor rotations(const AnchoredGaussians& g, const AnchorSurface& surface);  // (N,4)
 GaussianGeometry to_world(const AnchoredGaussians& g, const AnchorSurface& surface);
 
 // The body's own surfels: one per face, centred in the face's plane at its centroid, in the face
