@@ -161,6 +161,20 @@ TEST(ImageCorrupt, MissingEmptyGarbageTruncatedNamed) {
   // The header alone is intact: the size is still readable without decoding.
   EXPECT_EQ(io::read_image_info(dir / "cut.png").width, 64);
 
+  // Found by fuzzing: a chunk length larger than the file was allocated by stb before reading.
+  std::string lying = bytes;
+  lying.replace(lying.find("IDAT") - 4, 4, std::string("\x55\x00\x00\x00", 4));
+  test::write_bytes(dir / "lying.png", lying);
+  EXPECT_DAMA_ERROR(io::read_image(dir / "lying.png"), "lying.png");
+  EXPECT_DAMA_ERROR(io::read_image(dir / "lying.png"), "more than the file holds");
+  EXPECT_DAMA_ERROR(io::read_label_png(dir / "lying.png"), "more than the file holds");
+  // A small file whose header declares 40000 x 40000 pixels is refused before decoding.
+  std::string huge = bytes;
+  const std::size_t ihdr = huge.find("IHDR") + 4;
+  huge.replace(ihdr, 8, std::string("\x00\x00\x9c\x40\x00\x00\x9c\x40", 8));
+  test::write_bytes(dir / "huge.png", huge);
+  EXPECT_DAMA_ERROR(io::read_image(dir / "huge.png"), "too large");
+
   io::write_label_png(dir / "m.png", at::zeros({64, 64}, at::kByte));
   const std::string mask = read_file(dir / "m.png");
   test::write_bytes(dir / "mcut.png", mask.substr(0, mask.size() - 20));

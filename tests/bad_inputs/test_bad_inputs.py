@@ -368,6 +368,22 @@ CASES = [
     ("missing required option", lambda c: ["reconstruct", "--data", c.fixtures / "data"], "--out"),
 ]
 
+# Inputs that crashed a reader under scripts/fuzz.sh, kept as regression cases (fuzz_regressions/
+# cases.json: the file, the dama arguments with {file} and {out}, the message expected).
+REGRESSIONS = os.path.join(os.path.dirname(os.path.abspath(__file__)), "fuzz_regressions")
+
+
+def regression_case(entry):
+    def prepare(c):
+        target = c.dir / entry["file"]
+        shutil.copy(os.path.join(REGRESSIONS, entry["file"]), target)
+        return [a.replace("{file}", str(target)).replace("{out}", str(c.out)) for a in entry["args"]]
+    return ("fuzz regression " + entry["file"], prepare, entry["expect"])
+
+
+with open(os.path.join(REGRESSIONS, "cases.json")) as f:
+    CASES += [regression_case(e) for e in json.load(f)]
+
 
 def nan_first_vertex(path):
     data = path.read_bytes()

@@ -69,6 +69,32 @@ at::Tensor to_bytes(const at::Tensor& image, const std::string& source) {
   return out;
 }
 
+// stb grows its buffer to a chunk's declared length before it reads the chunk: a few hundred
+// bytes that declare a gigabyte would be allocated first. Every chunk must fit in the file.
+void require_png_chunks_inside(const std::string& bytes, const std::string& source) {
+  constexpr std::size_t kSignature = 8, kChunkFrame = 12;  // length, type, CRC
+  if (bytes.size() < kSignature || bytes.compare(0, kSignature, "\x89PNG\r\n\x1a\n") != 0) return;
+  std::size_t at = kSignature;
+  while (at + kChunkFrame <= bytes.size()) {
+    const auto* p = reinterpret_cast<const unsigned char*>(bytes.data() + at);
+    const std::uint64_t length = (std::uint64_t(p[0]) << 24) | (p[1] << 16) | (p[2] << 8) | p[3];
+    require(length <= bytes.size() - at - kChunkFrame, source,
+            "PNG chunk '" + bytes.substr(at + 4, 4) + "' at byte " + std::to_string(at) +
+                " declares " + std::to_string(length) + " bytes, more than the file holds");
+    at += kChunkFrame + length;
+  }
+}
+
+// Decoded images become (H,W,C) float32 tensors: refuse a header whose size would need more than
+// 2^28 values (1 GiB) before stb allocates it (a small file can declare a huge image).
+void require_plausible_size(const stbi_uc* data, int len, const std::string& source) {
+  int w = 0, h = 0, c = 0;
+  if (!stbi_info_from_memory(data, len, &w, &h, &c)) return;  // stb's own error follows
+  require(std::int64_t(w) * h * std::max(c, 1) <= (std::int64_t(1) << 28), source,
+          "image of " + std::to_string(w) + " x " + std::to_string(h) + " x " + std::to_string(c) +
+              " values is too large (more than 2^28)");
+}
+
 void append_bytes(void* context, void* data, int size) {
   static_cast<std::string*>(context)->append(static_cast<const char*>(data), size);
 }
@@ -95,6 +121,8 @@ void write_encoded(const fs::path& path, const at::Tensor& bytes, bool jpeg, int
 at::Tensor decode_image(const std::string& bytes, const std::string& source) {
   const int len = checked_size(bytes, source);
   const auto* data = reinterpret_cast<const stbi_uc*>(bytes.data());
+  require_png_chunks_inside(bytes, source);
+  require_plausible_size(data, len, source);
   int w = 0, h = 0, c = 0;
   if (stbi_is_16_bit_from_memory(data, len)) {
     std::unique_ptr<stbi_us, StbFree> pixels(stbi_load_16_from_memory(data, len, &w, &h, &c, 0));
@@ -137,6 +165,8 @@ at::Tensor read_label_png(const fs::path& path) {
   const std::string bytes = read_file(path);
   const int len = checked_size(bytes, path.string());
   const auto* data = reinterpret_cast<const stbi_uc*>(bytes.data());
+  require_png_chunks_inside(bytes, path.string());
+  require_plausible_size(data, len, path.string());
   int w = 0, h = 0, c = 0;
   require(stbi_info_from_memory(data, len, &w, &h, &c) != 0, path.string(),
           failure("cannot decode label image"));
