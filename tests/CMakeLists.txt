@@ -81,6 +81,13 @@ foreach(shard 0 1)
                        ENVIRONMENT "${DAMA_TEST_ENVIRONMENT};DAMA_SHARD=${shard}/2;DAMA_EXECUTABLE=$<TARGET_FILE:dama>")
 endforeach()
 
+# kill -9 in the middle of every folder writer (tests/bad_inputs/test_interrupted_writers.py).
+add_test(NAME bad_inputs.interrupted_writers
+         COMMAND /usr/bin/python3 -m pytest -q -p no:cacheprovider
+                 ${CMAKE_CURRENT_SOURCE_DIR}/bad_inputs/test_interrupted_writers.py)
+set_tests_properties(bad_inputs.interrupted_writers PROPERTIES COST 160
+                     ENVIRONMENT "${DAMA_TEST_ENVIRONMENT};DAMA_EXECUTABLE=$<TARGET_FILE:dama>")
+
 # `dama view` in a real browser (tests/viewer/): a fixture avatar made by the `dama` executable,
 # then node's test runner driving Debian's chromium through puppeteer-core (viewer/node_modules).
 find_program(DAMA_NODE node)

@@ -3,6 +3,7 @@
 #include <sys/wait.h>
 #include <unistd.h>
 
+#include <algorithm>
 #include <fstream>
 #include <stdexcept>
 #include <string>
@@ -94,6 +95,80 @@ TEST(OutputLock, AWriterKilledWithSigkillLeavesNoStaleLock) {
   close(ready[1]);
   EXPECT_TRUE(fs::exists(OutputLock::path_for(out)));  // the file stays behind...
   EXPECT_NO_THROW(OutputLock taken(out));              // ...but does not lock anyone out
+}
+
+namespace {
+
+// Names of the entries of `dir` (not recursive), sorted.
+std::vector<std::string> entries(const fs::path& dir) {
+  std::vector<std::string> out;
+  for (const auto& e : fs::directory_iterator(dir)) out.push_back(e.path().filename().string());
+  std::sort(out.begin(), out.end());
+  return out;
+}
+
+// A process id that is certainly not running: a child that has exited and been reaped.
+pid_t dead_pid() {
+  const pid_t child = fork();
+  if (child == 0) _exit(0);
+  waitpid(child, nullptr, 0);
+  return child;
+}
+
+}  // namespace
+
+TEST(AtomicWrite, AFolderWriterKilledMidWayLeavesTheOldFolderAndTheNextCleansUp) {
+  test::TempDir dir;
+  const fs::path out = dir / "data";
+  write_folder_atomic(out, false, [](const fs::path& tmp) { write_file_atomic(tmp / "a", "old"); });
+  int ready[2];
+  ASSERT_EQ(pipe(ready), 0);
+  const pid_t child = fork();
+  ASSERT_GE(child, 0);
+  if (child == 0) {
+    write_folder_atomic(out, true, [&](const fs::path& tmp) {
+      write_file_atomic(tmp / "a", "new, half");
+      const char c = 1;
+      if (write(ready[1], &c, 1) != 1) _exit(1);
+      pause();  // killed here, half way through the new folder
+    });
+    _exit(0);
+  }
+  char c = 0;
+  ASSERT_EQ(read(ready[0], &c, 1), 1);
+  kill(child, SIGKILL);
+  waitpid(child, nullptr, 0);
+  close(ready[0]);
+  close(ready[1]);
+  EXPECT_EQ(read_file(out / "a"), "old");
+  const std::string half = ".data.tmp." + std::to_string(child) + ".";
+  const auto left_by_child = [&] {
+    const auto names = entries(dir.path());
+    return std::count_if(names.begin(), names.end(),
+                         [&](const std::string& n) { return n.rfind(half, 0) == 0; });
+  };
+  EXPECT_EQ(left_by_child(), 1);  // what the killed writer left...
+  write_folder_atomic(out, true, [](const fs::path& tmp) { write_file_atomic(tmp / "a", "new"); });
+  EXPECT_EQ(read_file(out / "a"), "new");
+  EXPECT_EQ(left_by_child(), 0);                                     // ...is gone
+  EXPECT_EQ(entries(dir.path()), std::vector<std::string>{"data"});  // no lock file either
+  EXPECT_EQ(entries(out), std::vector<std::string>{"a"});
+}
+
+TEST(AtomicWrite, StaleTemporariesOfDeadWritersAreRemovedOthersKept) {
+  test::TempDir dir;
+  fs::create_directories(dir / "frames");
+  const std::string dead = std::to_string(dead_pid()), alive = std::to_string(getppid());
+  write_file_atomic(dir / "frames" / (".frame_00001.png.tmp." + dead + ".0"), "half");
+  fs::create_directories(dir / (".splats.tmp." + dead + ".3") / "inner");
+  write_file_atomic(dir / "frames" / (".frame_00002.png.tmp." + alive + ".0"), "being written");
+  write_file_atomic(dir / "frames" / "frame_00000.png", "done");
+  write_file_atomic(dir / "frames" / ".tmp.notes", "not a temporary of ours");
+  remove_stale_temporaries_in(dir.path());
+  EXPECT_EQ(entries(dir.path()), std::vector<std::string>{"frames"});
+  EXPECT_EQ(entries(dir / "frames"),
+            (std::vector<std::string>{".frame_00002.png.tmp." + alive + ".0", ".tmp.notes",
+                                      "frame_00000.png"}));
 }
 
 TEST(ReadFile, MissingFileNamed) {

@@ -7,6 +7,7 @@
 #include <cstdio>
 #include <cstdlib>
 
+#include "dama/core/atomic_write.h"
 #include "dama/core/error.h"
 #include "dama/core/log.h"
 #include "dama/core/output_lock.h"
@@ -109,6 +110,7 @@ AnimationReport animate(const avatar::LayeredAvatar& avatar, const model::BodyRi
   std::error_code ec;
   require(o.resume || !fs::exists(o.out, ec) || fs::is_empty(o.out, ec), o.out.string(),
           "exists already; pass --resume to continue its frames or choose another --out");
+  if (o.resume) remove_stale_temporaries_in(o.out);  // frames a killed run was writing
   fs::create_directories(o.out / "frames");
   fs::create_directories(o.out / "checks");
   if (o.write_splats) fs::create_directories(o.out / "splats");

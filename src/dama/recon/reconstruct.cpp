@@ -9,6 +9,7 @@
 
 #include "dama/avatar/avatar_render.h"
 #include "dama/body/body_params.h"
+#include "dama/core/atomic_write.h"
 #include "dama/core/labels.h"
 #include "dama/core/log.h"
 #include "dama/core/output_lock.h"
@@ -182,6 +183,7 @@ ReconstructSummary reconstruct(const ReconstructOptions& o) {
   avatar::BodyReference ref = body_reference(dataset, o);
   const model::BodyRig rig = avatar::make_rig(ref, (o.data / "scene.json").string());
   prepare_output(o);
+  if (o.resume) remove_stale_temporaries_in(o.out);  // files a killed run was writing
   const Checkpointer checkpoints(o.out / "checkpoints", o.resume);
   if (o.config.method == "dama" && o.config.stage1.refine_body)
     refine_body_fit(data, rig, o.config, checkpoints, ref, summary);
