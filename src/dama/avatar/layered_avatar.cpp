@@ -236,11 +236,11 @@ std::int64_t keep_clear_of_the_body(LayeredAvatar& avatar, const model::PosedRig
     restack(avatar, posed.surface);
   }
   // What is still inside sits on a stack that the layers below hold up (a garment over a skin
-  // that is itself clear): compress the whole stack on those faces, the layers above the lowest
-  // resting on the layer below without a δ_min of their own.
+  // that is itself clear): compress the whole stack on those faces. Stacks still pressed in after
+  // that rest on the layer below without a δ_min of their own (only there: a layer above then
+  // stands just over the one below along its ray, and its height above the face can fall below it).
   const auto& s = posed.surface;
-  auto relieved = at::zeros({s.faces.size(0)}, at::kBool);
-  for (int round = 0; round < 2 * rounds; ++round) {
+  const auto pressed_faces = [&] {
     auto pressed = at::zeros({s.faces.size(0)}, at::kBool);
     for (const auto& l : avatar.layers) {
       const auto& g = l.gaussians;
@@ -249,9 +249,14 @@ std::int64_t keep_clear_of_the_body(LayeredAvatar& avatar, const model::PosedRig
                                                 posed.coarse_faces) < model::kClearanceMargin;
       pressed.index_fill_(0, g.face_id.masked_select(inside), true);
     }
+    return pressed;
+  };
+  auto relieved = at::zeros({s.faces.size(0)}, at::kBool);
+  for (int round = 0; round < 4 * rounds; ++round) {
+    const auto pressed = pressed_faces();
     if (!pressed.any().item<bool>()) break;
     for (auto& l : avatar.layers) total += model::halve_offsets_on_faces(l.gaussians, pressed);
-    relieved |= pressed;
+    if (round >= 2 * rounds) relieved |= pressed;
     restack(avatar, s, 0, s.delta_min * relieved);
   }
   return total;
