@@ -1,8 +1,8 @@
 #!/usr/bin/env bash
 # Builds the libFuzzer targets of fuzz/ (clang-14, -fsanitize=fuzzer,address,undefined, in
 # build-fuzz/, apart from the normal build) and runs each for SECONDS from a seed corpus of files
-# written by dama's own writers (a tiny `dama synth` dataset with its GLB, a `test`-preset avatar,
-# a body OBJ, a JPEG montage, an AMASS motion). Corpora grow in build-fuzz/corpus/<target>/;
+# written by dama's own writers (a tiny `dama synth` dataset, a `test`-preset avatar and its
+# skinned garment GLB, a body OBJ, a JPEG montage, an AMASS motion). Corpora grow in build-fuzz/corpus/<target>/;
 # a crashing input is kept as build-fuzz/crashes/<target>-crash-<sha1>.
 #   scripts/fuzz.sh [SECONDS] [TARGET...]   (default 60 s each, every target)
 # Prints per target: seconds, executions, executions/s, crashes; exits 1 if any target crashed.
@@ -31,8 +31,9 @@ if [ ! -f "$seeds/.complete" ]; then
   w="$(mktemp -d)"
   trap 'rm -rf "$w"' EXIT
   "$dama" --quiet synth --subject 0 --res 24 --train-views 2 --test-views 1 --samples 64 \
-    --supersample 1 --body-faces 2000 --export-glb --out "$w/data"
+    --supersample 1 --body-faces 2000 --out "$w/data"
   "$dama" --quiet --threads 1 reconstruct --data "$w/data" --out "$w/avatar" --preset test
+  "$dama" --quiet mesh --avatar "$w/avatar" --layers shoes --glb --out "$w/mesh" > /dev/null
   "$dama" --quiet body --faces 2000 --out "$w/body.obj"
   "$dama" --quiet body --faces 2000 --out "$w/body.ply"
   "$dama" --quiet montage --out "$w/montage.jpg" "$w/data/images/train_000.png"
@@ -55,7 +56,7 @@ PY
   cp "$w/montage.jpg" "$seeds/image/"
   cp "$w/data/body.npz" "$w/body.json" "$seeds/body_params/"
   cp "$w/motion.npz" "$seeds/amass/"
-  cp "$w/data/subject.glb" "$seeds/gltf/"
+  cp "$w/mesh/shoes.glb" "$seeds/gltf/"  # skinned; the synth subject's GLB is 16 times larger
   cp "$w/data/scene.json" "$seeds/dataset/"
   cp -r "$w/data" "$seeds/dataset_folder"
   touch "$seeds/.complete"

@@ -413,8 +413,9 @@ class Case:
         return self._avatar
 
 
-def tree_digest(folder):
-    """Names and contents of every file under `folder` (with dot files: temporaries)."""
+def tree_digest(folder, content=lambda name, data: data):
+    """Names and contents of every file under `folder` (with dot files: temporaries); `content`
+    may rewrite a file's bytes before they are hashed."""
     h = hashlib.sha256()
     for root, dirs, files in sorted(os.walk(folder)):
         dirs.sort()
@@ -422,7 +423,7 @@ def tree_digest(folder):
             p = os.path.join(root, name)
             h.update(os.path.relpath(p, folder).encode())
             if not os.path.islink(p):
-                h.update(open(p, "rb").read())
+                h.update(content(name, open(p, "rb").read()))
     return h.hexdigest()
 
 

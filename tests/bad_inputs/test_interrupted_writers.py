@@ -5,7 +5,6 @@ EndToEnd.SynthReconstructEvaluateAndResume.)
 
 Run: DAMA_EXECUTABLE=build/apps/dama/dama python3 -m pytest tests/bad_inputs/test_interrupted_writers.py
 """
-import hashlib
 import json
 import os
 import shutil
@@ -16,7 +15,7 @@ import time
 
 import pytest
 
-from test_bad_inputs import DAMA, dama
+from test_bad_inputs import DAMA, dama, tree_digest
 
 KILL_FRACTIONS = (0.3, 0.6, 0.9)  # of an uninterrupted run's wall time
 
@@ -36,17 +35,11 @@ def avatar(tmp_path_factory):
 
 def content_digest(folder):
     """Every file under `folder` by name and content; JSON reports without their timings."""
-    h = hashlib.sha256()
-    for root, dirs, files in sorted(os.walk(folder)):
-        dirs.sort()
-        for name in sorted(files):
-            path = os.path.join(root, name)
-            h.update(os.path.relpath(path, folder).encode())
-            data = open(path, "rb").read()
-            if name.endswith(".json"):
-                data = json.dumps(without_timings(json.loads(data)), sort_keys=True).encode()
-            h.update(data)
-    return h.hexdigest()
+    def content(name, data):
+        if not name.endswith(".json"):
+            return data
+        return json.dumps(without_timings(json.loads(data)), sort_keys=True).encode()
+    return tree_digest(folder, content)
 
 
 def without_timings(value):
