@@ -400,6 +400,11 @@ TEST(NpyCorrupt, TruncatedBadMagicAndBadHeaderNamed) {
       std::string("\x93NUMPY\x02\x00", 8) + std::string("\x00\x00\x94\x03", 4) + bytes.substr(10);
   test::write_bytes(dir / "long_header.npy", long_header);
   EXPECT_DAMA_ERROR(io::read_npy(dir / "long_header.npy"), "truncated npy header");
+  // Found by fuzzing: an item size of 48 digits overflowed std::stoi (std::out_of_range).
+  std::string wide = bytes;
+  wide.replace(wide.find("<f8"), 3, "<f" + std::string(48, '1'));
+  test::write_bytes(dir / "wide.npy", wide);
+  EXPECT_DAMA_ERROR(io::read_npy(dir / "wide.npy"), "item size too large");
   std::string extra = bytes + "junk";
   test::write_bytes(dir / "extra.npy", extra);
   EXPECT_DAMA_ERROR(io::read_npy(dir / "extra.npy"), "extra.npy");

@@ -178,6 +178,7 @@ void parse_descr(Header& h, const std::string& source, const std::string& what) 
   h.kind = d[i++];
   std::size_t j = i;
   while (j < d.size() && std::isdigit(static_cast<unsigned char>(d[j]))) ++j;
+  if (j - i > 6) throw Error(source, prefix(what) + "bad dtype '" + d + "' (item size too large)");
   const int count = j > i ? std::stoi(d.substr(i, j - i)) : 0;
   h.item_size = h.kind == 'U' ? 4 * count : count;
 }
