@@ -63,6 +63,7 @@ PY
 fi
 export DAMA_FUZZ_DATASET="$PWD/$seeds/dataset_folder"
 
+export LSAN_OPTIONS="suppressions=$PWD/fuzz/lsan.supp:print_suppressions=0"
 mkdir -p "$build_dir/crashes" "$build_dir/logs"
 printf '| target | seconds | executions | executions/s | crashes |\n| --- | ---: | ---: | ---: | ---: |\n'
 failed=0
