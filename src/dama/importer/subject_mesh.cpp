@@ -14,6 +14,7 @@
 #include "dama/core/error.h"
 #include "dama/geometry/trimesh.h"
 #include "dama/io/image.h"
+#include "dama/io/mesh_import.h"
 
 namespace fs = std::filesystem;
 
@@ -200,11 +201,12 @@ SubjectMesh read_subject_mesh(const fs::path& path) {
   const std::string source = path.string();
   std::error_code ec;
   require(fs::is_regular_file(path, ec), source, "file not found");
-  Assimp::Importer importer;
   // FlipUVs: every format's texture origin becomes the top-left texel, as the renderer wants.
-  const aiScene* scene =
-      importer.ReadFile(source, aiProcess_Triangulate | aiProcess_JoinIdenticalVertices |
-                                    aiProcess_FlipUVs | aiProcess_ValidateDataStructure);
+  const unsigned flags = aiProcess_Triangulate | aiProcess_JoinIdenticalVertices |
+                         aiProcess_FlipUVs | aiProcess_ValidateDataStructure;
+  io::require_assimp_survives(path, flags);
+  Assimp::Importer importer;
+  const aiScene* scene = importer.ReadFile(source, flags);
   require(scene != nullptr && !(scene->mFlags & AI_SCENE_FLAGS_INCOMPLETE) && scene->mRootNode,
           source, std::string("assimp cannot read it: ") + importer.GetErrorString());
   SubjectMesh out;

@@ -1,10 +1,15 @@
 #include "dama/io/mesh_import.h"
 
 #include <ATen/ATen.h>
+#include <sys/wait.h>
+#include <unistd.h>
 
 #include <assimp/postprocess.h>
 #include <assimp/scene.h>
 #include <assimp/Importer.hpp>
+
+#include <cerrno>
+#include <cstdio>
 
 #include "dama/core/error.h"
 
@@ -49,13 +54,34 @@ ImportedMesh summarise(const aiMesh& m) {
 
 }  // namespace
 
+void require_assimp_survives(const fs::path& path, unsigned int flags) {
+  std::fflush(nullptr);  // nothing buffered is written twice by the child
+  const pid_t child = fork();
+  if (child < 0) return;  // no probe possible: the read itself follows
+  if (child == 0) {
+    Assimp::Importer importer;
+    importer.ReadFile(path.c_str(), flags);
+    _exit(0);  // whether assimp read it or refused it: the real read reports that
+  }
+  int status = 0;
+  while (waitpid(child, &status, 0) < 0 && errno == EINTR) {
+  }
+  const bool crashed = WIFSIGNALED(status) || (WIFEXITED(status) && WEXITSTATUS(status) != 0);
+  require(!crashed, path.string(),
+          "the mesh reader (assimp) crashed on this file" +
+              (WIFSIGNALED(status) ? " (signal " + std::to_string(WTERMSIG(status)) + ")"
+                                   : std::string()) +
+              ": it is malformed");
+}
+
 ImportedScene import_scene(const fs::path& path) {
   const std::string source = path.string();
   std::error_code ec;
   require(fs::is_regular_file(path, ec), source, "file not found");
+  const unsigned flags = aiProcess_Triangulate | aiProcess_ValidateDataStructure;
+  require_assimp_survives(path, flags);
   Assimp::Importer importer;
-  const aiScene* scene =
-      importer.ReadFile(source, aiProcess_Triangulate | aiProcess_ValidateDataStructure);
+  const aiScene* scene = importer.ReadFile(source, flags);
   require(scene != nullptr && !(scene->mFlags & AI_SCENE_FLAGS_INCOMPLETE), source,
           std::string("assimp cannot read it: ") + importer.GetErrorString());
   ImportedScene out;

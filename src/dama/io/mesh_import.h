@@ -31,4 +31,10 @@ struct ImportedScene {
 // file when it is missing or assimp cannot read it.
 ImportedScene import_scene(const std::filesystem::path& path);
 
+// Has assimp read `path` with `flags` (aiPostProcessSteps) once in a child process, and throws
+// dama::Error naming the file when that child crashed: some malformed files crash assimp itself
+// (Debian's 5.2: a glTF skin without inverseBindMatrices, found by fuzzing), and dama reads every
+// mesh file through this first so that such a file is a clear refusal, not a crash of dama.
+void require_assimp_survives(const std::filesystem::path& path, unsigned int flags);
+
 }  // namespace dama::io
