@@ -405,6 +405,15 @@ TEST(NpyCorrupt, TruncatedBadMagicAndBadHeaderNamed) {
   wide.replace(wide.find("<f8"), 3, "<f" + std::string(48, '1'));
   test::write_bytes(dir / "wide.npy", wide);
   EXPECT_DAMA_ERROR(io::read_npy(dir / "wide.npy"), "item size too large");
+  // Found by fuzzing: an empty shape whose other dimensions overflow int64 (libtorch's strides).
+  std::string dict =
+      "{'descr': '<f8', 'fortran_order': False, 'shape': (0,66001600,1001600,6600,100), }";
+  dict += std::string(127 - (10 + dict.size()) % 64 - 63, ' ') + "\n";
+  const std::string empty_huge = std::string("\x93NUMPY\x01\x00", 8) +
+                                 static_cast<char>(dict.size() & 0xff) +
+                                 static_cast<char>(dict.size() >> 8) + dict;
+  test::write_bytes(dir / "empty_huge.npy", empty_huge);
+  EXPECT_DAMA_ERROR(io::read_npy(dir / "empty_huge.npy"), "too large");
   std::string extra = bytes + "junk";
   test::write_bytes(dir / "extra.npy", extra);
   EXPECT_DAMA_ERROR(io::read_npy(dir / "extra.npy"), "extra.npy");

@@ -368,8 +368,14 @@ Header read_header(const ReadFn& read, const std::string& source, const std::str
   std::string text(len, '\0');
   read_exact(read, text.data(), len, source, what, "npy header");
   Header h = HeaderParser(text, source, what).parse();
+  // Even an empty array's other dimensions must multiply without overflow: its strides do.
+  std::int64_t extent = 1;
   for (std::int64_t d : h.shape) {
     if (d < 0) throw Error(source, prefix(what) + "negative dimension in shape");
+    if (d > 0 && extent > std::numeric_limits<std::int64_t>::max() / 8 / d) {
+      throw Error(source, prefix(what) + "shape " + shape_string(h.shape) + " is too large");
+    }
+    extent *= std::max<std::int64_t>(d, 1);
   }
   parse_descr(h, source, what);
   if (total_bytes != kUnknownSize && h.kind != 'O') {
