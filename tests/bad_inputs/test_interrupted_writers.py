@@ -17,7 +17,7 @@ import pytest
 
 from test_bad_inputs import DAMA, dama, tree_digest
 
-KILL_FRACTIONS = (0.3, 0.6, 0.9)  # of an uninterrupted run's wall time
+KILL_FRACTIONS = (0.2, 0.45, 0.7)  # of an uninterrupted run's wall time
 
 
 @pytest.fixture(scope="module")
@@ -131,7 +131,7 @@ def test_animate_resumes_after_a_kill(avatar, tmp_path):
     args = ["animate", "--avatar", avatar, "--motion", motion, "--out", out,
             "--res", 48]
     seconds, reference = timed_reference(args, out)
-    for fraction in (0.6,):
+    for fraction in (0.35,):
         shutil.rmtree(out)
         assert run_and_kill_after(args, seconds * fraction), "finished before the kill"
         r = dama(*args, "--resume", timeout=600)
