@@ -7,6 +7,7 @@ set(DAMA_CUDA "AUTO" CACHE STRING "Build the CUDA rasterizer backend: AUTO, ON o
 set(DAMA_PYTHON "AUTO" CACHE STRING
     "Build the Python module (pybind11-dev and python3-torch): AUTO, ON or OFF")
 option(DAMA_FUZZ "Build the libFuzzer targets of fuzz/ (clang; scripts/fuzz.sh)" OFF)
+option(DAMA_SANITIZE "The ASan + UBSan build of scripts/sanitize.sh (flags given there)" OFF)
 
 if(NOT CMAKE_BUILD_TYPE AND NOT CMAKE_CONFIGURATION_TYPES)
   set(CMAKE_BUILD_TYPE Release CACHE STRING "Build type" FORCE)
@@ -88,6 +89,12 @@ dama_module(animate   DEPS dama_eval)
 dama_module(compose   DEPS dama_recon)
 dama_module(server    DEPS dama_compose dama_animate PkgConfig::HTTPLIB)
 dama_bundle_core()
+if(DAMA_SANITIZE)
+  # stb_image_write's JPEG encoder left-shifts negative values (undefined before C++20, what every
+  # compiler does anyway); the rest of image.cpp keeps every check.
+  set_source_files_properties(src/dama/io/image.cpp PROPERTIES COMPILE_OPTIONS
+                              -fno-sanitize=shift-base)
+endif()
 
 add_subdirectory(apps/dama)
 add_subdirectory(python)
