@@ -1,6 +1,7 @@
 #include "dama/io/mesh_import.h"
 
 #include <ATen/ATen.h>
+#include <fcntl.h>
 #include <sys/wait.h>
 #include <unistd.h>
 
@@ -59,6 +60,12 @@ void require_assimp_survives(const fs::path& path, unsigned int flags) {
   const pid_t child = fork();
   if (child < 0) return;  // no probe possible: the read itself follows
   if (child == 0) {
+    // What a crashing child prints (a sanitizer's report) is not dama's message.
+    const int null = open("/dev/null", O_WRONLY);
+    if (null >= 0) {
+      dup2(null, STDOUT_FILENO);
+      dup2(null, STDERR_FILENO);
+    }
     Assimp::Importer importer;
     importer.ReadFile(path.c_str(), flags);
     _exit(0);  // whether assimp read it or refused it: the real read reports that
