@@ -3,7 +3,10 @@ project(dama VERSION 0.1.0 LANGUAGES CXX)
 
 option(DAMA_BUILD_TESTS "Build the GoogleTest suite" ON)
 option(DAMA_BUILD_BENCH "Build the Google Benchmark benches" ON)
-set(DAMA_CUDA "AUTO" CACHE STRING "Build the CUDA rasterizer backend: AUTO, ON or OFF")
+set(DAMA_CUDA "AUTO" CACHE STRING "Build the CUDA rasterizer kernels: AUTO (when nvcc is found), ON or OFF")
+option(DAMA_KERNELS_ONLY
+       "Build only the rasterizer kernels and their CUDA check and benchmark (no libtorch; scripts/device_check.sh)"
+       OFF)
 set(DAMA_PYTHON "AUTO" CACHE STRING
     "Build the Python module (pybind11-dev and python3-torch): AUTO, ON or OFF")
 option(DAMA_FUZZ "Build the libFuzzer targets of fuzz/ (clang; scripts/fuzz.sh)" OFF)
@@ -28,6 +31,17 @@ if(CCACHE_PROGRAM)
       CCACHE_BASEDIR=${PROJECT_SOURCE_DIR} CCACHE_NOHASHDIR=1 ${CCACHE_PROGRAM})
 endif()
 
+if(DAMA_KERNELS_ONLY)
+  include(cmake/dama_cuda.cmake)
+  if(NOT DAMA_HAVE_CUDA)
+    message(FATAL_ERROR "DAMA_KERNELS_ONLY=ON needs a CUDA compiler")
+  endif()
+  enable_testing()
+  add_test(NAME cuda.kernels COMMAND test_cuda_kernels)
+  set_tests_properties(cuda.kernels PROPERTIES SKIP_RETURN_CODE 77)
+  return()
+endif()
+
 find_package(Torch REQUIRED)
 find_package(nlohmann_json 3 REQUIRED)
 find_package(CLI11 REQUIRED)
@@ -39,18 +53,19 @@ pkg_check_modules(HTTPLIB REQUIRED IMPORTED_TARGET cpp-httplib)
 find_path(STB_INCLUDE_DIR stb_image.h PATH_SUFFIXES stb REQUIRED)
 find_path(NANOFLANN_INCLUDE_DIR nanoflann.hpp REQUIRED)
 
-if(DAMA_CUDA STREQUAL "ON" AND NOT TORCH_CUDA_LIBRARIES)
-  message(FATAL_ERROR "DAMA_CUDA=ON but the libtorch found has no CUDA support")
-endif()
-if(TORCH_CUDA_LIBRARIES AND NOT DAMA_CUDA STREQUAL "OFF")
-  message(STATUS "dama: CUDA libtorch found; the CUDA rasterizer backend is not written yet (CPU backend only)")
+include(cmake/dama_cuda.cmake)
+if(DAMA_HAVE_CUDA)
+  message(STATUS "dama: CUDA rasterizer kernels built (${CMAKE_CUDA_ARCHITECTURES}); render::rasterize "
+                 "does not dispatch to them yet (it needs a CUDA libtorch: docs/rasterizer.md)")
 endif()
 
 include_directories(SYSTEM ${STB_INCLUDE_DIR} ${NANOFLANN_INCLUDE_DIR})
-add_compile_options(-Wall -Wextra -Wno-unused-parameter -Wno-sign-compare)
+add_compile_options($<$<COMPILE_LANGUAGE:CXX>:-Wall> $<$<COMPILE_LANGUAGE:CXX>:-Wextra>
+                    $<$<COMPILE_LANGUAGE:CXX>:-Wno-unused-parameter>
+                    $<$<COMPILE_LANGUAGE:CXX>:-Wno-sign-compare>)
 # Every object is position independent, so that the module libraries also link into the Python
 # extension; one flag for every target keeps the shared precompiled header valid for all.
-add_compile_options(-fPIC)
+add_compile_options($<$<COMPILE_LANGUAGE:CXX>:-fPIC>)
 if(DAMA_FUZZ)
   if(NOT CMAKE_CXX_COMPILER_ID STREQUAL "Clang")
     message(FATAL_ERROR "DAMA_FUZZ=ON needs clang (libFuzzer): CXX=clang++-14")

@@ -110,3 +110,9 @@ endif()
 add_test(NAME scripts.convert_4ddress
          COMMAND /usr/bin/python3 -m pytest -q -p no:cacheprovider
                  ${CMAKE_CURRENT_SOURCE_DIR}/scripts/test_convert_4ddress.py)
+
+# The CUDA kernels against the CPU kernels (tests/cuda/): skipped (exit 77) without a usable GPU.
+if(TARGET test_cuda_kernels)
+  add_test(NAME cuda.kernels COMMAND test_cuda_kernels)
+  set_tests_properties(cuda.kernels PROPERTIES SKIP_RETURN_CODE 77)
+endif()

@@ -9,6 +9,7 @@
 #include <cstring>
 #include <type_traits>
 
+#include "dama/render/cpu/pixel_math.h"
 #include "dama/render/cpu/splat_math.h"
 
 namespace dama::render::cpu {
@@ -105,34 +106,6 @@ DAMA_LANES_INLINE typename P::V exp_nonpositive(const typename P::V& x) {
     for (int i = 0; i < P::kLanes; ++i) y[i] = std::exp(x[i]);
     return y;
   }
-}
-
-// What every pixel of one row shares for one splat. With h_v = hv0 + dy M_w fixed along the row,
-// p̃(dx) = (hu0 + dx M_w) × h_v = a + dx b with a = hu0 × h_v, b = M_w × h_v.
-template <typename S>
-struct RowSetup {
-  S a[3], b[3];  // p̃ = a + dx b
-  S hv[3];       // h_v of this row
-  S dy;          // row centre − splat centre
-  S rho2_dy;     // 2 dy²
-};
-
-template <typename S>
-DAMA_LANES_INLINE RowSetup<S> make_row_setup(const ProjectedSplat<S>& s, S py) {
-  RowSetup<S> r;
-  r.dy = py - s.centre[1];
-  for (int k = 0; k < 3; ++k) r.hv[k] = s.hv0[k] + r.dy * s.mw[k];
-  const S* hu = s.hu0;
-  const S* hv = r.hv;
-  const S* mw = s.mw;
-  r.a[0] = hu[1] * hv[2] - hu[2] * hv[1];
-  r.a[1] = hu[2] * hv[0] - hu[0] * hv[2];
-  r.a[2] = hu[0] * hv[1] - hu[1] * hv[0];
-  r.b[0] = mw[1] * hv[2] - mw[2] * hv[1];
-  r.b[1] = mw[2] * hv[0] - mw[0] * hv[2];
-  r.b[2] = mw[0] * hv[1] - mw[1] * hv[0];
-  r.rho2_dy = S(kFilterInvSq) * r.dy * r.dy;
-  return r;
 }
 
 // Horizontal offsets from the splat centre of the pixel columns col0 .. col0 + lanes − 1 (one

@@ -1,8 +1,7 @@
 #include "dama/render/cpu/raster_cpu.h"
 
 #include "dama/render/cpu/lanes.h"
-
-#include <ATen/Parallel.h>
+#include "dama/render/cpu/parallel.h"
 
 #include <algorithm>
 #include <atomic>
@@ -27,9 +26,9 @@ namespace {
 template <typename MakeWorker, typename Task>
 void parallel_dynamic(int64_t count, const MakeWorker& make_worker, const Task& task) {
   if (count <= 0) return;
-  const int64_t threads = std::min<int64_t>(at::get_num_threads(), count);
+  const int64_t threads = std::min<int64_t>(worker_threads(), count);
   std::atomic<int64_t> next{0};
-  at::parallel_for(0, threads, 1, [&](int64_t begin, int64_t end) {
+  parallel_for(0, threads, 1, [&](int64_t begin, int64_t end) {
     for (int64_t w = begin; w < end; ++w) {
       auto worker = make_worker();
       for (int64_t i = next.fetch_add(1); i < count; i = next.fetch_add(1)) task(worker, i);
@@ -429,7 +428,7 @@ TileGrid make_tile_grid(int width, int height, int tile_size) {
 template <typename S>
 void project(const SplatInputs<S>& in, const CameraParams& cam, ProjectedSplat<S>* projected,
              uint8_t* visible) {
-  at::parallel_for(0, in.count, 2048, [&](int64_t begin, int64_t end) {
+  parallel_for(0, in.count, 2048, [&](int64_t begin, int64_t end) {
     for (int64_t i = begin; i < end; ++i) {
       double mean[3], quat[4], scale[2];
       for (int k = 0; k < 3; ++k) mean[k] = in.means[3 * i + k];
@@ -542,7 +541,7 @@ void backward_splats(const SplatInputs<S>& in, const CameraParams& cam,
                      const SplatGradients<S>& grads) {
   const int C = in.channels;
   const size_t G = static_cast<size_t>(Slot::size(C));
-  at::parallel_for(0, visible_count, 512, [&](int64_t begin, int64_t end) {
+  parallel_for(0, visible_count, 512, [&](int64_t begin, int64_t end) {
     std::vector<double> sum(G);
     for (int64_t k = begin; k < end; ++k) {
       const int32_t id = order[k];

@@ -1,8 +1,8 @@
 #pragma once
-// 2DGS surfel math shared by the CPU kernels (and, later, a CUDA backend): per-splat projection,
-// bounding box and the per-splat VJP (in double), the data layout of a projected splat and of a
-// gradient slot. The per-pixel evaluation is in lanes.h. Plain C++ on plain structs: no libtorch,
-// no heap, no std containers.
+// 2DGS surfel math shared by the CPU and the CUDA kernels: per-splat projection, bounding box and
+// the per-splat VJP (in double), the data layout of a projected splat and of a gradient slot. The
+// per-pixel evaluation is in lanes.h (SIMD, CPU) and pixel_math.h (scalar, CUDA). Plain C++ on
+// plain structs: no libtorch, no heap, no std containers; __host__ __device__ under nvcc.
 //
 // Notation (docs/rasterizer.md): M = K·[a_u | a_v | p_c] with a_u = R_c s_u t_u, a_v = R_c s_v t_v,
 // p_c = R_c p + t_c; rows M_u, M_v, M_w. The per-pixel code works in coordinates relative to the
@@ -11,7 +11,9 @@
 #include <cmath>
 #include <cstdint>
 
-#ifndef DAMA_HOST_DEVICE
+#if defined(__CUDACC__)
+#define DAMA_HOST_DEVICE __host__ __device__
+#else
 #define DAMA_HOST_DEVICE
 #endif
 
@@ -192,7 +194,7 @@ struct Slot {
   static constexpr int kOpacity = 11;
   static constexpr int kNormal = 12;    // ∂n, world frame (3)
   static constexpr int kFeatures = 15;  // ∂features (C)
-  static constexpr int size(int channels) { return kFeatures + channels; }
+  DAMA_HOST_DEVICE static constexpr int size(int channels) { return kFeatures + channels; }
 };
 
 // Gradients of one splat's inputs from its summed slot (in double).

@@ -1,0 +1,46 @@
+# The CUDA rasterizer kernels (src/dama/render/cuda/, docs/rasterizer.md): built whenever nvcc is
+# found (DAMA_CUDA=AUTO) or required (ON), for sm_90 SASS plus compute_90 PTX unless
+# CMAKE_CUDA_ARCHITECTURES says otherwise. Compiling needs no GPU; the kernel check
+# (test_cuda_kernels) and the benchmark (bench_cuda_rasterizer) need no libtorch either: they
+# compare against the CPU kernels built as a standalone library. Sets DAMA_HAVE_CUDA.
+set(DAMA_HAVE_CUDA OFF)
+if(NOT DAMA_CUDA STREQUAL "OFF")
+  include(CheckLanguage)
+  check_language(CUDA)
+  if(CMAKE_CUDA_COMPILER)
+    if(NOT DEFINED CMAKE_CUDA_ARCHITECTURES)
+      set(CMAKE_CUDA_ARCHITECTURES 90)
+    endif()
+    enable_language(CUDA)
+    set(DAMA_HAVE_CUDA ON)
+  elseif(DAMA_CUDA STREQUAL "ON")
+    message(FATAL_ERROR "DAMA_CUDA=ON but no CUDA compiler (nvcc) was found")
+  else()
+    message(STATUS "dama: no CUDA compiler found; the CUDA kernels are not built")
+  endif()
+endif()
+
+if(DAMA_HAVE_CUDA)
+  find_package(Threads REQUIRED)
+  # The CPU kernels on std::thread instead of libtorch's pool: the reference of the kernel check.
+  add_library(dama_raster_cpu_standalone STATIC ${PROJECT_SOURCE_DIR}/src/dama/render/cpu/raster_cpu.cpp)
+  target_include_directories(dama_raster_cpu_standalone PUBLIC ${PROJECT_SOURCE_DIR}/src)
+  target_compile_definitions(dama_raster_cpu_standalone PUBLIC DAMA_RASTER_STANDALONE)
+  target_link_libraries(dama_raster_cpu_standalone PUBLIC Threads::Threads)
+
+  add_library(dama_raster_cuda STATIC ${PROJECT_SOURCE_DIR}/src/dama/render/cuda/raster_cuda.cu)
+  target_include_directories(dama_raster_cuda PUBLIC ${PROJECT_SOURCE_DIR}/src)
+  # No FMA contraction: the per-pixel arithmetic then rounds as on the CPU (docs/rasterizer.md).
+  target_compile_options(dama_raster_cuda PRIVATE --fmad=false)
+  set_target_properties(dama_raster_cuda PROPERTIES CUDA_RUNTIME_LIBRARY Static
+                                                    POSITION_INDEPENDENT_CODE ON)
+
+  if(DAMA_BUILD_TESTS OR DAMA_KERNELS_ONLY)
+    add_executable(test_cuda_kernels ${PROJECT_SOURCE_DIR}/tests/cuda/test_cuda_kernels.cpp)
+    target_include_directories(test_cuda_kernels PRIVATE ${PROJECT_SOURCE_DIR}/tests)
+    target_link_libraries(test_cuda_kernels PRIVATE dama_raster_cuda dama_raster_cpu_standalone)
+    add_executable(bench_cuda_rasterizer ${PROJECT_SOURCE_DIR}/bench/cuda/bench_cuda_rasterizer.cpp)
+    target_include_directories(bench_cuda_rasterizer PRIVATE ${PROJECT_SOURCE_DIR}/tests)
+    target_link_libraries(bench_cuda_rasterizer PRIVATE dama_raster_cuda dama_raster_cpu_standalone)
+  endif()
+endif()

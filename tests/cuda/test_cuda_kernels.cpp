@@ -1,0 +1,154 @@
+// The CUDA rasterizer kernels against the CPU kernels on the rasterizer's test scenes: forward
+// features, alpha, depth and normals within 1e-5, every gradient within 1e-4, both relative to
+// the largest magnitude of the CPU array (elements near zero make per-element ratios
+// meaningless). Plain C++ without libtorch or GoogleTest, so that it builds on a GPU machine
+// with only a compiler and nvcc.
+//   test_cuda_kernels [--json FILE]
+// Exit 0: every case passed; 1: a case failed; 77: no usable GPU (CTest's skip code).
+#include <algorithm>
+#include <cmath>
+#include <cstdio>
+#include <cstring>
+#include <fstream>
+#include <string>
+#include <vector>
+
+#include "cuda/kernel_runs.h"
+
+namespace {
+
+using namespace dama::cuda_checks;
+
+constexpr int kSkip = 77;
+constexpr double kForwardTolerance = 1e-5;
+constexpr double kGradientTolerance = 1e-4;
+
+struct Case {
+  std::string name;
+  Scene scene;
+  CameraParams cam;
+};
+
+std::vector<Case> cases() {
+  std::vector<Case> out;
+  const V3 eye{0.3, -0.2, 3.0};
+  auto add_random = [&](const std::string& name, RandomSpec spec, int w, int h) {
+    out.push_back({name, random_scene(spec, eye), look_at(eye, {0, 0, 0}, 50, w, h, 0.13, -0.07)});
+  };
+  RandomSpec spec;
+  add_random("random 300 splats, 64x48", spec, 64, 48);
+  spec.count = 2000;
+  spec.seed = 2;
+  add_random("random 2000 splats, 257x131", spec, 257, 131);
+  RandomSpec opaque;
+  opaque.count = 3000;
+  opaque.opacity_lo = 0.9;
+  opaque.opacity_hi = 0.999;
+  opaque.seed = 3;
+  add_random("opaque layers (early stop), 200x200", opaque, 200, 200);
+  RandomSpec tiny;
+  tiny.count = 400;
+  tiny.scale_lo = 0.001;
+  tiny.scale_hi = 0.004;
+  tiny.edge_on = 0.3;
+  tiny.seed = 4;
+  add_random("sub-pixel and edge-on splats, 96x96", tiny, 96, 96);
+  for (int channels : {1, 7, 32}) {
+    RandomSpec c;
+    c.channels = channels;
+    c.seed = 10 + channels;
+    add_random("random, " + std::to_string(channels) + " channels, 80x60", c, 80, 60);
+  }
+  RandomSpec one;
+  one.seed = 5;
+  add_random("one pixel", one, 1, 1);
+  RandomSpec none;
+  none.count = 0;
+  add_random("no splats", none, 33, 17);
+  Scene body = body_scene(20000);
+  out.push_back({"opaque body, 20k surfels, 256x256", body,
+                 look_at({0.4, 1.0, 2.0}, {0, 0.9, 0}, 50, 256, 256)});
+  return out;
+}
+
+// max |a − b| / max(|b|): the error relative to the array's scale.
+template <typename T>
+double relative_error(const std::vector<T>& a, const std::vector<T>& b) {
+  double diff = 0, scale = 0;
+  for (size_t i = 0; i < b.size(); ++i) {
+    if (!std::isfinite(static_cast<double>(a[i]))) return INFINITY;
+    diff = std::max(diff, std::fabs(static_cast<double>(a[i]) - b[i]));
+    scale = std::max(scale, std::fabs(static_cast<double>(b[i])));
+  }
+  return scale > 0 ? diff / scale : diff;
+}
+
+template <typename T>
+int64_t mismatches(const std::vector<T>& a, const std::vector<T>& b) {
+  int64_t n = 0;
+  for (size_t i = 0; i < b.size(); ++i) n += a[i] != b[i] ? 1 : 0;
+  return n;
+}
+
+struct Check {
+  std::string name;
+  double error;
+  double tolerance;
+};
+
+}  // namespace
+
+int main(int argc, char** argv) {
+  std::string json_path;
+  for (int i = 1; i < argc; ++i) {
+    if (std::strcmp(argv[i], "--json") == 0 && i + 1 < argc) json_path = argv[++i];
+  }
+  std::string why;
+  if (!dama::render::cuda::device_available(&why)) {
+    std::printf("test_cuda_kernels: no GPU, skipped (%s)\n", why.c_str());
+    return kSkip;
+  }
+  std::printf("test_cuda_kernels on %s\n", dama::render::cuda::device_name().c_str());
+  bool all_ok = true;
+  std::string json = "{\"device\": \"" + dama::render::cuda::device_name() + "\", \"cases\": [";
+  int index = 0;
+  for (const Case& c : cases()) {
+    const Cotangents cot = random_cotangents(c.cam, c.scene.channels, 99 + index);
+    const Run ref = run_cpu(c.scene, c.cam, cot);
+    const Run got = run_cuda(c.scene, c.cam, cot);
+    const std::vector<Check> checks = {
+        {"features", relative_error(got.features, ref.features), kForwardTolerance},
+        {"alpha", relative_error(got.alpha, ref.alpha), kForwardTolerance},
+        {"depth", relative_error(got.depth, ref.depth), kForwardTolerance},
+        {"normals", relative_error(got.normals, ref.normals), kForwardTolerance},
+        {"d_means", relative_error(got.d_means, ref.d_means), kGradientTolerance},
+        {"d_quats", relative_error(got.d_quats, ref.d_quats), kGradientTolerance},
+        {"d_scales", relative_error(got.d_scales, ref.d_scales), kGradientTolerance},
+        {"d_opacities", relative_error(got.d_opacities, ref.d_opacities), kGradientTolerance},
+        {"d_features", relative_error(got.d_features, ref.d_features), kGradientTolerance},
+    };
+    bool ok = got.visible == ref.visible && got.entries == ref.entries;
+    std::printf(
+        "%-40s visible %lld/%lld entries %lld/%lld, last differs at %lld px, median at "
+        "%lld px\n",
+        c.name.c_str(), static_cast<long long>(got.visible), static_cast<long long>(ref.visible),
+        static_cast<long long>(got.entries), static_cast<long long>(ref.entries),
+        static_cast<long long>(mismatches(got.last, ref.last)),
+        static_cast<long long>(mismatches(got.median, ref.median)));
+    json += std::string(index ? ", " : "") + "{\"name\": \"" + c.name + "\"";
+    for (const Check& k : checks) {
+      const bool pass = k.error <= k.tolerance;
+      ok = ok && pass;
+      std::printf("    %-12s %.3g (tolerance %.0e) %s\n", k.name.c_str(), k.error, k.tolerance,
+                  pass ? "ok" : "FAILED");
+      json += ", \"" + k.name + "\": " + std::to_string(k.error);
+    }
+    json += std::string(", \"passed\": ") + (ok ? "true" : "false") + "}";
+    all_ok = all_ok && ok;
+    ++index;
+  }
+  json += std::string("], \"passed\": ") + (all_ok ? "true" : "false") + "}\n";
+  if (!json_path.empty()) std::ofstream(json_path) << json;
+  std::printf("test_cuda_kernels: %s\n", all_ok ? "all cases passed" : "FAILED");
+  return all_ok ? 0 : 1;
+}
