@@ -27,6 +27,8 @@ if(DAMA_HAVE_CUDA)
   target_include_directories(dama_raster_cpu_standalone PUBLIC ${PROJECT_SOURCE_DIR}/src)
   target_compile_definitions(dama_raster_cpu_standalone PUBLIC DAMA_RASTER_STANDALONE)
   target_link_libraries(dama_raster_cpu_standalone PUBLIC Threads::Threads)
+  # As the kernels: no contraction into FMA (the default of GCC on targets that have FMA).
+  target_compile_options(dama_raster_cpu_standalone PRIVATE -ffp-contract=off)
 
   add_library(dama_raster_cuda STATIC ${PROJECT_SOURCE_DIR}/src/dama/render/cuda/raster_cuda.cu)
   target_include_directories(dama_raster_cuda PUBLIC ${PROJECT_SOURCE_DIR}/src)

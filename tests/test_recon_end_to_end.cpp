@@ -81,6 +81,17 @@ void expect_no_penetration(const Pipeline& p) {
   EXPECT_EQ(m.at("lpips").get<std::string>(), "n/a (no LPIPS weights)");
   EXPECT_GE(m.at("face_label_miou").at("stage1").get<double>(), 0.9);
   EXPECT_GE(m.at("face_label_miou").at("stage2").get<double>(), 0.9);
+  // Per label: IoU and true pixels; their mean over the labels that occur is mIoU.
+  double iou_sum = 0;
+  int labels = 0;
+  for (const auto& [name, label] : m.at("labels").items()) {
+    if (label.at("iou").is_null()) continue;
+    iou_sum += label.at("iou").get<double>();
+    ++labels;
+  }
+  ASSERT_GT(labels, 2);
+  EXPECT_GT(m.at("labels").at("skin").at("truth_pixels").get<int64_t>(), 100);
+  EXPECT_NEAR(iou_sum / labels, m.at("miou").get<double>(), 1e-9);
   for (const auto& [name, layer] : m.at("layers").items()) {
     EXPECT_EQ(layer.at("order_violation_percent").get<double>(), 0.0) << name;
     EXPECT_GT(layer.at("offset_error").at("measured").get<int64_t>(), 0) << name;

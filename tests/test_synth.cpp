@@ -375,6 +375,47 @@ TEST(SynthRender, LabelsAreTheLabelOfTheFrontMostSurface) {
 
 // ---- dataset ------------------------------------------------------------------------------
 
+// An inner layer 1 mm behind an outer one (within the 2 mm depth tolerance) is not seen where the
+// outer one covers it; where its own faces are in front it is, also from a neighbouring face.
+TEST(SynthRender, VisibleSamplesExcludeAnInnerLayerJustUnderAnotherOne) {
+  const geometry::Camera cam = geometry::look_at({0, 0, 0}, {0, 0, 1}, {0, 1, 0}, 60.0, 8, 8);
+  const int64_t n = 64;
+  SurfaceSamples inner;
+  inner.points = at::zeros({n, 3}, at::kFloat);
+  inner.faces = at::zeros({n}, at::kLong);
+  for (int64_t i = 0; i < n; ++i) {
+    inner.points[i][0] = -0.8 + 1.6 * static_cast<double>(i % 8 + 0.5) / 8;
+    inner.points[i][1] = -0.8 + 1.6 * static_cast<double>(i / 8 + 0.5) / 8;
+    inner.points[i][2] = 2.0;
+    inner.faces[i] = i % 2;  // two faces of the inner layer
+  }
+  ViewImages view;
+  view.depth = at::full({8, 8, 1}, 2.0f);
+  view.face_id = at::full({8, 8}, 3, at::kLong);  // the inner layer's AvatarMesh face 3 ...
+  int64_t covered = 0;
+  for (int64_t i = 0; i < n; ++i) {
+    const auto q =
+        cam.project({inner.points[i][0].item<double>(), inner.points[i][1].item<double>(), 2.0});
+    const int col = static_cast<int>(std::floor(q.x)), row = static_cast<int>(std::floor(q.y));
+    ASSERT_TRUE(col >= 0 && col < 8 && row >= 0 && row < 8);
+    if (col < 4) {  // ... except where the outer layer (AvatarMesh face 7) lies 1 mm in front
+      view.face_id[row][col] = 7;
+      view.depth[row][col][0] = 1.999f;
+      ++covered;
+    }
+  }
+  ASSERT_GT(covered, 0);
+  const at::Tensor seen = visible_samples(inner, {3, 4}, {cam}, {view});
+  for (int64_t i = 0; i < n; ++i) {
+    const auto q =
+        cam.project({inner.points[i][0].item<double>(), inner.points[i][1].item<double>(), 2.0});
+    const int col = static_cast<int>(std::floor(q.x));
+    EXPECT_EQ(seen[i].item<bool>(), col >= 4) << i;
+  }
+  // The union of both layers sees everything (the outer face is its own).
+  EXPECT_TRUE(visible_samples(inner, {3, 7}, {cam}, {view}).all().item<bool>());
+}
+
 TEST(SynthDataset, PassesValidationAndHoldsTheGroundTruth) {
   test::TempDir dir("synth");
   const SynthOptions o = tiny_options(2);
@@ -406,13 +447,24 @@ TEST(SynthDataset, PassesValidationAndHoldsTheGroundTruth) {
   const io::MeshData full_samples = io::read_ply_mesh(dir / "gt/samples_full.ply");
   EXPECT_GT(full_samples.vertices.size(0), 500);
   EXPECT_LT(full_samples.vertices.size(0), 2000);  // hidden layers are not in the "scan"
-  // Each layer's seen part is a subset of its samples; the jacket hides most of the upper.
+  // Each layer's seen part is a subset of its samples; the closed jacket hides the t-shirt: it is
+  // seen at most where a mask shows it.
   const io::MeshData seen_upper = io::read_ply_mesh(dir / "gt/visible_upper.ply");
   const io::MeshData seen_outer = io::read_ply_mesh(dir / "gt/visible_outer.ply");
-  EXPECT_GT(seen_upper.vertices.size(0), 0);
-  EXPECT_LT(seen_upper.vertices.size(0), seen_outer.vertices.size(0));
+  int64_t upper_pixels = 0;
+  for (std::size_t v = 0; v < ds.views.size(); ++v) {
+    upper_pixels += (ds.load_mask(static_cast<int>(v)) == kUpper).sum().item<int64_t>();
+  }
+  if (upper_pixels == 0) EXPECT_EQ(seen_upper.vertices.size(0), 0);
+  EXPECT_GT(seen_outer.vertices.size(0), 200);
+  EXPECT_LT(seen_upper.vertices.size(0), seen_outer.vertices.size(0) / 10);
   EXPECT_LT(seen_outer.vertices.size(0), 2000);
-  const at::Tensor d = at::cdist(seen_upper.vertices, samples.vertices).amin(1);
+  if (seen_upper.vertices.size(0) > 0) {
+    const at::Tensor d = at::cdist(seen_upper.vertices, samples.vertices).amin(1);
+    EXPECT_LT(d.max().item<double>(), 1e-6);
+  }
+  const io::MeshData outer_samples = io::read_ply_mesh(dir / "gt/samples_outer.ply");
+  const at::Tensor d = at::cdist(seen_outer.vertices, outer_samples.vertices).amin(1);
   EXPECT_LT(d.max().item<double>(), 1e-6);
   // The fitted body differs from the truth; the truth is in gt/.
   EXPECT_NE(read_bytes(dir / "body.npz"), read_bytes(dir / "gt/body.npz"));

@@ -3,6 +3,7 @@
 // arrays (the CUDA run copies to the device and back). Shared by test_cuda_kernels and
 // bench_cuda_rasterizer.
 #include <cstdint>
+#include <limits>
 #include <random>
 #include <vector>
 
@@ -103,9 +104,8 @@ struct DeviceCopy {
     ptr = static_cast<T*>(render::cuda::device_alloc(count * sizeof(T)));
     render::cuda::copy_to_device(ptr, v.data(), count * sizeof(T));
   }
-  explicit DeviceCopy(size_t n) : count(n) {
-    ptr = static_cast<T*>(render::cuda::device_alloc(count * sizeof(T)));
-  }
+  // n values set to `fill` (NaN for outputs: an element the kernels never write cannot pass as 0).
+  DeviceCopy(size_t n, T fill) : DeviceCopy(std::vector<T>(n, fill)) {}
   DeviceCopy(const DeviceCopy&) = delete;
   DeviceCopy& operator=(const DeviceCopy&) = delete;
   ~DeviceCopy() { render::cuda::device_free(ptr); }
@@ -117,6 +117,7 @@ struct DeviceCopy {
 
 // Device copies of a scene, its cotangents and every output of one forward + backward.
 struct DeviceRun {
+  static constexpr float kUnset = std::numeric_limits<float>::quiet_NaN();
   DeviceCopy<float> means, quats, scales, opacities, features;
   DeviceCopy<float> c_features, c_alpha, c_depth, c_normals;
   DeviceCopy<float> o_features, o_alpha, o_depth, o_normals, o_median, o_final_T;
@@ -133,18 +134,18 @@ struct DeviceRun {
         c_alpha(cot.alpha),
         c_depth(cot.depth),
         c_normals(cot.normals),
-        o_features(cot.features.size()),
-        o_alpha(cot.alpha.size()),
-        o_depth(cot.alpha.size()),
-        o_normals(cot.normals.size()),
-        o_median(cot.alpha.size()),
-        o_final_T(cot.alpha.size()),
-        o_last(cot.alpha.size()),
-        d_means(s.means.size()),
-        d_quats(s.quats.size()),
-        d_scales(s.scales.size()),
-        d_opacities(s.opacities.size()),
-        d_features(s.features.size()) {
+        o_features(cot.features.size(), kUnset),
+        o_alpha(cot.alpha.size(), kUnset),
+        o_depth(cot.alpha.size(), kUnset),
+        o_normals(cot.normals.size(), kUnset),
+        o_median(cot.alpha.size(), kUnset),
+        o_final_T(cot.alpha.size(), kUnset),
+        o_last(cot.alpha.size(), -1),
+        d_means(s.means.size(), kUnset),
+        d_quats(s.quats.size(), kUnset),
+        d_scales(s.scales.size(), kUnset),
+        d_opacities(s.opacities.size(), kUnset),
+        d_features(s.features.size(), kUnset) {
     in = {means.ptr, quats.ptr, scales.ptr, opacities.ptr, features.ptr, s.count(), s.channels};
   }
   render::cuda::ForwardStatePtr forward(const CameraParams& cam,

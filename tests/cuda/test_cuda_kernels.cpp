@@ -1,14 +1,16 @@
 // The CUDA rasterizer kernels against the CPU kernels on the rasterizer's test scenes: forward
 // features, alpha, depth and normals within 1e-5, every gradient within 1e-4, both relative to
-// the largest magnitude of the CPU array (elements near zero make per-element ratios
-// meaningless). Plain C++ without libtorch or GoogleTest, so that it builds on a GPU machine
-// with only a compiler and nvcc.
+// the largest magnitude of the CPU array, and every element within 1e-3 of itself plus 1e-6 of
+// that magnitude; equal visible splats, (tile, splat) pairs and last contributors. The outputs
+// start as NaN, so an element the kernels do not write fails. Plain C++ without libtorch or
+// GoogleTest, so that it builds on a GPU machine with only a compiler and nvcc.
 //   test_cuda_kernels [--json FILE]
 // Exit 0: every case passed; 1: a case failed; 77: no usable GPU (CTest's skip code).
 #include <algorithm>
 #include <cmath>
 #include <cstdio>
 #include <cstring>
+#include <exception>
 #include <fstream>
 #include <string>
 #include <vector>
@@ -71,16 +73,30 @@ std::vector<Case> cases() {
   return out;
 }
 
-// max |a − b| / max(|b|): the error relative to the array's scale.
-template <typename T>
-double relative_error(const std::vector<T>& a, const std::vector<T>& b) {
+// max |a − b| / max |b|: the error relative to the array's scale (the "relative" for
+// arrays whose elements cross zero); infinite where a non-finite value differs.
+double scale_error(const std::vector<float>& a, const std::vector<float>& b) {
   double diff = 0, scale = 0;
   for (size_t i = 0; i < b.size(); ++i) {
-    if (!std::isfinite(static_cast<double>(a[i]))) return INFINITY;
-    diff = std::max(diff, std::fabs(static_cast<double>(a[i]) - b[i]));
-    scale = std::max(scale, std::fabs(static_cast<double>(b[i])));
+    if (std::isfinite(a[i]) != std::isfinite(b[i])) return INFINITY;
+    if (!std::isfinite(b[i])) continue;
+    diff = std::max(diff, std::fabs(double(a[i]) - b[i]));
+    scale = std::max(scale, std::fabs(double(b[i])));
   }
   return scale > 0 ? diff / scale : diff;
+}
+
+// Elements outside |a − b| ≤ 1e-3 |b| + 1e-6 max |b|: catches small elements that are wrong
+// although tiny against the array's largest.
+int64_t elements_off(const std::vector<float>& a, const std::vector<float>& b) {
+  double scale = 0;
+  for (float x : b) scale = std::isfinite(x) ? std::max(scale, std::fabs(double(x))) : scale;
+  int64_t off = 0;
+  for (size_t i = 0; i < b.size(); ++i) {
+    const double d = std::fabs(double(a[i]) - b[i]);
+    off += !(d <= 1e-3 * std::fabs(double(b[i])) + 1e-6 * scale) ? 1 : 0;
+  }
+  return off;
 }
 
 template <typename T>
@@ -90,11 +106,59 @@ int64_t mismatches(const std::vector<T>& a, const std::vector<T>& b) {
   return n;
 }
 
+std::string number(double x) {  // JSON: null for what JSON cannot hold
+  if (!std::isfinite(x)) return "null";
+  char buf[32];
+  std::snprintf(buf, sizeof buf, "%.3e", x);
+  return buf;
+}
+
 struct Check {
   std::string name;
-  double error;
+  const std::vector<float>* got;
+  const std::vector<float>* want;
   double tolerance;
 };
+
+// Prints and scores one case; appends its JSON object to `json`.
+bool check_case(const Case& c, const Run& got, const Run& ref, std::string& json) {
+  const std::vector<Check> checks = {
+      {"features", &got.features, &ref.features, kForwardTolerance},
+      {"alpha", &got.alpha, &ref.alpha, kForwardTolerance},
+      {"depth", &got.depth, &ref.depth, kForwardTolerance},
+      {"normals", &got.normals, &ref.normals, kForwardTolerance},
+      {"d_means", &got.d_means, &ref.d_means, kGradientTolerance},
+      {"d_quats", &got.d_quats, &ref.d_quats, kGradientTolerance},
+      {"d_scales", &got.d_scales, &ref.d_scales, kGradientTolerance},
+      {"d_opacities", &got.d_opacities, &ref.d_opacities, kGradientTolerance},
+      {"d_features", &got.d_features, &ref.d_features, kGradientTolerance},
+  };
+  const int64_t last_off = mismatches(got.last, ref.last);
+  const int64_t median_off = mismatches(got.median, ref.median);
+  bool ok = got.visible == ref.visible && got.entries == ref.entries && last_off == 0;
+  std::printf(
+      "%-40s visible %lld/%lld, entries %lld/%lld, last contributor differs at %lld px, "
+      "median depth at %lld px\n",
+      c.name.c_str(), static_cast<long long>(got.visible), static_cast<long long>(ref.visible),
+      static_cast<long long>(got.entries), static_cast<long long>(ref.entries),
+      static_cast<long long>(last_off), static_cast<long long>(median_off));
+  json += "{\"name\": \"" + c.name + "\", \"visible\": [" + std::to_string(got.visible) + ", " +
+          std::to_string(ref.visible) + "], \"entries\": [" + std::to_string(got.entries) + ", " +
+          std::to_string(ref.entries) + "], \"last_mismatches\": " + std::to_string(last_off) +
+          ", \"median_mismatches\": " + std::to_string(median_off);
+  for (const Check& k : checks) {
+    const double error = scale_error(*k.got, *k.want);
+    const int64_t off = elements_off(*k.got, *k.want);
+    const bool pass = error <= k.tolerance && off == 0;
+    ok = ok && pass;
+    std::printf("    %-12s %.3g (tolerance %.0e), %lld elements off %s\n", k.name.c_str(), error,
+                k.tolerance, static_cast<long long>(off), pass ? "ok" : "FAILED");
+    json += ", \"" + k.name + "\": {\"error\": " + number(error) +
+            ", \"elements_off\": " + std::to_string(off) + "}";
+  }
+  json += std::string(", \"passed\": ") + (ok ? "true" : "false") + "}";
+  return ok;
+}
 
 }  // namespace
 
@@ -115,36 +179,14 @@ int main(int argc, char** argv) {
   for (const Case& c : cases()) {
     const Cotangents cot = random_cotangents(c.cam, c.scene.channels, 99 + index);
     const Run ref = run_cpu(c.scene, c.cam, cot);
-    const Run got = run_cuda(c.scene, c.cam, cot);
-    const std::vector<Check> checks = {
-        {"features", relative_error(got.features, ref.features), kForwardTolerance},
-        {"alpha", relative_error(got.alpha, ref.alpha), kForwardTolerance},
-        {"depth", relative_error(got.depth, ref.depth), kForwardTolerance},
-        {"normals", relative_error(got.normals, ref.normals), kForwardTolerance},
-        {"d_means", relative_error(got.d_means, ref.d_means), kGradientTolerance},
-        {"d_quats", relative_error(got.d_quats, ref.d_quats), kGradientTolerance},
-        {"d_scales", relative_error(got.d_scales, ref.d_scales), kGradientTolerance},
-        {"d_opacities", relative_error(got.d_opacities, ref.d_opacities), kGradientTolerance},
-        {"d_features", relative_error(got.d_features, ref.d_features), kGradientTolerance},
-    };
-    bool ok = got.visible == ref.visible && got.entries == ref.entries;
-    std::printf(
-        "%-40s visible %lld/%lld entries %lld/%lld, last differs at %lld px, median at "
-        "%lld px\n",
-        c.name.c_str(), static_cast<long long>(got.visible), static_cast<long long>(ref.visible),
-        static_cast<long long>(got.entries), static_cast<long long>(ref.entries),
-        static_cast<long long>(mismatches(got.last, ref.last)),
-        static_cast<long long>(mismatches(got.median, ref.median)));
-    json += std::string(index ? ", " : "") + "{\"name\": \"" + c.name + "\"";
-    for (const Check& k : checks) {
-      const bool pass = k.error <= k.tolerance;
-      ok = ok && pass;
-      std::printf("    %-12s %.3g (tolerance %.0e) %s\n", k.name.c_str(), k.error, k.tolerance,
-                  pass ? "ok" : "FAILED");
-      json += ", \"" + k.name + "\": " + std::to_string(k.error);
+    if (index) json += ", ";
+    try {
+      all_ok = check_case(c, run_cuda(c.scene, c.cam, cot), ref, json) && all_ok;
+    } catch (const std::exception& e) {
+      std::printf("%-40s FAILED: %s\n", c.name.c_str(), e.what());
+      json += "{\"name\": \"" + c.name + "\", \"passed\": false}";
+      all_ok = false;
     }
-    json += std::string(", \"passed\": ") + (ok ? "true" : "false") + "}";
-    all_ok = all_ok && ok;
     ++index;
   }
   json += std::string("], \"passed\": ") + (all_ok ? "true" : "false") + "}\n";

@@ -189,6 +189,11 @@ EvalResult evaluate(const avatar::LayeredAvatar& avatar, const fs::path& data,
   r.miou = confusion.miou();
   r.macc = confusion.macc();
   r.mf1 = confusion.mf1();
+  r.iou_per_class = confusion.iou_per_class();
+  const at::Tensor truth_pixels = confusion.matrix().sum(1);
+  for (int c = 0; c < kNumLabels; ++c) {
+    r.truth_pixels_per_class.push_back(truth_pixels[c].item<int64_t>());
+  }
 
   const std::vector<at::Tensor> seen_means = chamfer_means(avatar, posed.surface);
   if (const auto gt = gt_points(data, "full")) r.chamfer = chamfer(*gt, at::cat(seen_means));
@@ -239,6 +244,17 @@ Json offset_json(const std::optional<OffsetError>& e) {
           {"histogram",
            {{"range_mm", kHistogramRangeMm},
             {"counts", histogram(e->errors_mm, kHistogramRangeMm, kHistogramBins)}}}};
+}
+
+// {label: {"iou": IoU or null, "truth_pixels": n}} for labels 1..6.
+Json labels_json(const EvalResult& r) {
+  Json j = Json::object();
+  for (std::size_t c = 1; c < r.iou_per_class.size(); ++c) {
+    const double iou = r.iou_per_class[c];
+    j[label_name(static_cast<int>(c))] = {{"iou", std::isnan(iou) ? Json() : Json(iou)},
+                                          {"truth_pixels", r.truth_pixels_per_class[c]}};
+  }
+  return j;
 }
 
 Json chamfer_json(const std::optional<ChamferResult>& c) {
@@ -297,6 +313,7 @@ Json to_json(const EvalResult& r) {
       {"miou", r.miou},
       {"macc", r.macc},
       {"mf1", r.mf1},
+      {"labels", labels_json(r)},
       {"garment_offset_error", offset_json(r.garment_offset)},
       {"face_label_miou",
        {{"stage1", r.face_miou_stage1 ? Json(*r.face_miou_stage1) : Json()},
@@ -347,6 +364,15 @@ std::string to_markdown(const EvalResult& r) {
         << fmt(r.garment_offset->median_abs_mm, 2) << " mm, 90th percentile "
         << fmt(r.garment_offset->p90_abs_mm, 2) << " mm, mean signed "
         << fmt(r.garment_offset->mean_signed_mm, 2) << " mm.\n";
+  }
+  if (!r.iou_per_class.empty()) {
+    out << "\nIoU per label (true pixels):";
+    for (std::size_t c = 1; c < r.iou_per_class.size(); ++c) {
+      if (std::isnan(r.iou_per_class[c])) continue;
+      out << " " << label_name(static_cast<int>(c)) << " " << fmt(r.iou_per_class[c], 4) << " ("
+          << r.truth_pixels_per_class[c] << ")";
+    }
+    out << ".\n";
   }
   if (r.face_miou_stage1 && r.face_miou_stage2) {
     out << "\nPer-face label mIoU: " << fmt(*r.face_miou_stage1, 4) << " after stage 1, "

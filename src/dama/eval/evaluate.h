@@ -41,6 +41,10 @@ struct EvalResult {
   std::optional<ChamferResult> chamfer;  // all Gaussians vs gt/samples_full.ply
   PenetrationResult penetration_paper, penetration_exact;
   double miou = 0, macc = 0, mf1 = 0;
+  // Per label 1..6 of the test views' confusion: IoU (NaN where the label never occurs) and the
+  // true pixels (a label of a few pixels weighs as much in mIoU as one of thousands).
+  std::vector<double> iou_per_class;
+  std::vector<int64_t> truth_pixels_per_class;
   std::map<std::string, LayerMetrics> layers;  // by layer name
   std::optional<OffsetError> garment_offset;   // shoes, upper, lower, outer layers together
   // The avatar's anchor-face labels after stages 1 and 2 vs gt/face_labels.npy (mIoU, 1..6).

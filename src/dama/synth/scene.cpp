@@ -187,6 +187,16 @@ at::Tensor visible_samples(const SurfaceSamples& samples, const std::vector<int6
   bool* K = keep.data_ptr<bool>();
   const float* P = samples.points.data_ptr<float>();
   const int64_t* S = samples.faces.data_ptr<int64_t>();
+  // The faces of the sampled surface: the depth tolerance (rasterisation and sampling jitter)
+  // applies only where one of them is in front, not to an inner layer under another one.
+  std::vector<uint8_t> own;
+  for (const int64_t f : render_face) {
+    if (f >= static_cast<int64_t>(own.size())) own.resize(f + 1, 0);
+    own[f] = 1;
+  }
+  const auto is_own = [&](int64_t f) {
+    return f >= 0 && f < static_cast<int64_t>(own.size()) && own[f];
+  };
   for (std::size_t c = 0; c < cameras.size(); ++c) {
     const geometry::Camera& cam = cameras[c];
     const float* depth = views[c].depth.data_ptr<float>();
@@ -199,7 +209,10 @@ at::Tensor visible_samples(const SurfaceSamples& samples, const std::vector<int6
         const int col = static_cast<int>(std::floor(q.x)), row = static_cast<int>(std::floor(q.y));
         if (col < 0 || row < 0 || col >= cam.width || row >= cam.height) continue;
         const int64_t pix = static_cast<int64_t>(row) * cam.width + col;
-        if (face[pix] == render_face[S[i]] || std::abs(depth[pix] - q.z) < tolerance) K[i] = true;
+        if (face[pix] == render_face[S[i]] ||
+            (is_own(face[pix]) && std::abs(depth[pix] - q.z) < tolerance)) {
+          K[i] = true;
+        }
       }
     });
   }

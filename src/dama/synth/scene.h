@@ -53,8 +53,9 @@ struct SurfaceSamples {
 };
 // `count` area-uniform samples, deterministic from `seed`.
 SurfaceSamples sample_surface(const ColoredMesh& mesh, int64_t count, std::uint64_t seed);
-// Samples seen in at least one view: the pixel they project to shows their face or lies within
-// `tolerance` metres of their depth. render_face maps sample faces to AvatarMesh faces.
+// Samples seen in at least one view: the pixel they project to shows their face, or another face
+// of the same surface within `tolerance` metres of their depth (never another layer's: an inner
+// garment 1 mm under an outer one is not seen). render_face maps sample faces to AvatarMesh faces.
 at::Tensor visible_samples(const SurfaceSamples& samples, const std::vector<int64_t>& render_face,
                            const std::vector<geometry::Camera>& cameras,
                            const std::vector<ViewImages>& views, double tolerance = 0.002);

@@ -291,6 +291,17 @@ __global__ void splat_backward_kernel(cpu::SplatInputs<S> in, CameraParams cam,
   for (int j = 0; j < C; ++j) grads.features[i * C + j] = static_cast<S>(sum[Slot::kFeatures + j]);
 }
 
+// The stream-ordered pool keeps what is freed (its default threshold 0 hands it back to the
+// driver at every synchronisation), so that the frames after the first allocate nothing new.
+void keep_pool_memory() {
+  int device = 0;
+  DAMA_CUDA_CHECK(cudaGetDevice(&device));
+  cudaMemPool_t pool;
+  DAMA_CUDA_CHECK(cudaDeviceGetDefaultMemPool(&pool, device));
+  uint64_t threshold = UINT64_MAX;
+  DAMA_CUDA_CHECK(cudaMemPoolSetAttribute(pool, cudaMemPoolAttrReleaseThreshold, &threshold));
+}
+
 int blocks_for(int64_t n, int threads) {
   return static_cast<int>((n + threads - 1) / threads);
 }
@@ -311,6 +322,7 @@ void check_channels(int channels) {
 }  // namespace
 
 struct ForwardState {
+  int width = 0, height = 0;
   int64_t count = 0;
   int channels = 0;
   int tiles_x = 0, tiles_y = 0;
@@ -336,6 +348,14 @@ bool device_available(std::string* why) {
     if (why) *why = "no CUDA device";
     return false;
   }
+  cudaFuncAttributes attributes;
+  const cudaError_t image = cudaFuncGetAttributes(&attributes, project_kernel<float>);
+  if (image != cudaSuccess) {  // e.g. a GPU older than the architectures built for
+    cudaGetLastError();
+    if (why) *why = device_name() + ": " + cudaGetErrorString(image);
+    return false;
+  }
+  keep_pool_memory();
   return true;
 }
 
@@ -370,12 +390,17 @@ template <typename S>
 ForwardStatePtr forward(const cpu::SplatInputs<S>& in, const cpu::CameraParams& cam,
                         const cpu::ForwardOutputs<S>& out, ForwardStats* stats, void* stream_) {
   check_channels(in.channels);
+  if (cam.width < 1 || cam.height < 1) {
+    throw std::runtime_error("CUDA rasterizer: the image has no pixels");
+  }
   if (out.tile_evaluations) {
     throw std::runtime_error("CUDA rasterizer: tile evaluations are not counted on the GPU");
   }
   const cudaStream_t stream = as_stream(stream_);
   ForwardStatePtr st(new ForwardState);
   const int64_t n = in.count;
+  st->width = cam.width;
+  st->height = cam.height;
   st->count = n;
   st->channels = in.channels;
   st->tiles_x = (cam.width + kTileSize - 1) / kTileSize;
@@ -440,13 +465,16 @@ ForwardStatePtr forward(const cpu::SplatInputs<S>& in, const cpu::CameraParams& 
         projected, features, in.channels, st->ranges.ptr, splats, cam.width, cam.height, out);
   }
   DAMA_CUDA_CHECK(cudaGetLastError());
+  unsigned long long visible_count = 0;
   if (stats) {
-    unsigned long long v = 0;
-    DAMA_CUDA_CHECK(cudaMemcpyAsync(&v, visible.ptr, sizeof v, cudaMemcpyDeviceToHost, stream));
-    stats->visible_splats = static_cast<int64_t>(v);
-    stats->tile_entries = entries;
+    DAMA_CUDA_CHECK(cudaMemcpyAsync(&visible_count, visible.ptr, sizeof visible_count,
+                                    cudaMemcpyDeviceToHost, stream));
   }
   DAMA_CUDA_CHECK(cudaStreamSynchronize(stream));
+  if (stats) {
+    stats->visible_splats = static_cast<int64_t>(visible_count);
+    stats->tile_entries = entries;
+  }
   return st;
 }
 
@@ -455,7 +483,8 @@ void backward(const ForwardState& st, const cpu::SplatInputs<S>& in, const cpu::
               const S* final_T, const int32_t* last, const cpu::PixelCotangents<S>& cot,
               const cpu::SplatGradients<S>& grads, void* stream_) {
   check_channels(in.channels);
-  if (in.count != st.count || in.channels != st.channels) {
+  if (in.count != st.count || in.channels != st.channels || cam.width != st.width ||
+      cam.height != st.height) {
     throw std::runtime_error("CUDA rasterizer: backward inputs differ from the forward's");
   }
   const cudaStream_t stream = as_stream(stream_);
