@@ -140,12 +140,13 @@ void expect_no_hole_where_a_garment_was(const Pipeline& p) {
 }
 
 // Resuming does not depend on the resolution or the iteration counts: a short run at 64² is
-// its reference, not the 256² avatar above (which would double this test's time).
+// its reference, not the 256² avatar above (which would double this test's time). Its joint
+// step refines the body as well.
 void expect_killed_run_resumes_to_the_same_avatar(const Pipeline& p) {
   const fs::path config = p.dir / "resume_config.json", reference = p.dir / "reference";
   std::ofstream(config) << R"({"resolution": 64, "checkpoint_every": 5,
       "stage1": {"iterations": 60, "body_iterations": 20},
-      "stage3": {"iterations_per_layer": 15, "joint_iterations": 10}})";
+      "stage3": {"iterations_per_layer": 15, "joint_iterations": 10, "joint_body": true}})";
   const std::string args =
       " --preset test --config " + config.string() + " --data " + p.data.string() + " --out ";
   ASSERT_EQ(run("reconstruct" + args + reference.string()), 0);
@@ -177,6 +178,8 @@ void expect_killed_run_resumes_to_the_same_avatar(const Pipeline& p) {
     ++compared;
   }
   EXPECT_GE(compared, 3);
+  // The joint step moved the body (stage3.joint_body), resumed to the same body.
+  EXPECT_EQ(bytes_of(reference / "body.npz"), bytes_of(out / "body.npz"));
 }
 
 }  // namespace

@@ -19,7 +19,6 @@ namespace {
 
 constexpr double kReferenceSide = 256.0;
 constexpr double kDegree = M_PI / 180.0;
-constexpr int kRefinedJoints = 1 + body::kNumBodyJoints;  // the pelvis' global orientation + 21
 
 // Squared distance transform of one line (Felzenszwalb & Huttenlocher): d[q] = min_p (q−p)² + f[p].
 void distance_transform_1d(const std::vector<double>& f, std::vector<double>& d) {
@@ -144,13 +143,6 @@ std::vector<MaskView> mask_views(const std::vector<View>& views, const body::Bod
   return out;
 }
 
-// The refined quantities, as offsets from the given fit.
-struct BodyDeltas {
-  at::Tensor rotations;    // (22,3) axis-angle added to the global orientation and body joints
-  at::Tensor translation;  // (3)
-  at::Tensor betas;        // (B) added to the first B betas (B may be 0)
-};
-
 struct Objective {
   at::Tensor total, silhouette_px, skin_px;
 };
@@ -159,30 +151,16 @@ class BodyObjective {
  public:
   BodyObjective(std::vector<MaskView> views, const body::BodyModel& model,
                 const body::BodyParams& given, const Stage1Config& cfg)
-      : views_(std::move(views)), model_(model), cfg_(cfg) {
-    pose_ = model.full_pose(given);                      // (55,3)
-    shape_ = model.shape_vector(given);                  // (S)
-    transl_ = given.transl.to(at::kFloat).reshape({3});  // (3)
-  }
+      : views_(std::move(views)), model_(model), given_(given), cfg_(cfg) {}
 
   std::size_t num_views() const { return views_.size(); }
-  std::int64_t num_betas() const { return std::min(model_.num_betas(), shape_.size(0)); }
-
-  at::Tensor vertices(const BodyDeltas& d) const {
-    const auto pose =
-        at::cat({pose_.slice(0, 0, kRefinedJoints) + d.rotations, pose_.slice(0, kRefinedJoints)});
-    auto shape = shape_;
-    if (d.betas.numel() > 0)
-      shape = at::cat(
-          {shape_.slice(0, 0, d.betas.numel()) + d.betas, shape_.slice(0, d.betas.numel())});
-    return model_
-        .forward(pose.unsqueeze(0), shape.unsqueeze(0), (transl_ + d.translation).view({1, 3}))
-        .vertices[0];
+  std::int64_t num_betas() const {
+    return std::min(model_.num_betas(), model_.shape_vector(given_).size(0));
   }
 
   // Over every `stride`-th view starting at `first` (all views by default).
   Objective operator()(const BodyDeltas& d, std::size_t first = 0, std::size_t stride = 1) const {
-    const auto v = vertices(d);
+    const auto v = offset_body_vertices(model_, given_, d);
     at::Tensor silhouette = at::zeros({}), skin = at::zeros({});
     std::size_t used = 0;
     for (std::size_t i = first; i < views_.size(); i += stride, ++used) {
@@ -200,37 +178,20 @@ class BodyObjective {
     const double n = static_cast<double>(std::max<std::size_t>(1, used));
     silhouette = silhouette / n;
     skin = skin / n;
-    return {cfg_.body_lambda_silhouette * silhouette + cfg_.body_lambda_skin * skin + prior(d),
+    const BodyPrior prior{cfg_.body_lambda_pose, cfg_.body_pose_sigma_deg,
+                          cfg_.body_lambda_translation, cfg_.body_translation_sigma,
+                          cfg_.body_lambda_shape};
+    return {cfg_.body_lambda_silhouette * silhouette + cfg_.body_lambda_skin * skin +
+                body_prior(d, prior),
             silhouette, skin};
   }
 
  private:
-  at::Tensor prior(const BodyDeltas& d) const {
-    const double sigma = cfg_.body_pose_sigma_deg * kDegree;
-    const auto sq = d.rotations.pow(2).sum(1);
-    auto p = cfg_.body_lambda_pose * (sq / (sq + sigma * sigma)).sum() +
-             cfg_.body_lambda_translation * d.translation.pow(2).sum() /
-                 (cfg_.body_translation_sigma * cfg_.body_translation_sigma);
-    if (d.betas.numel() > 0) p = p + cfg_.body_lambda_shape * d.betas.pow(2).sum();
-    return p;
-  }
-
   std::vector<MaskView> views_;
   const body::BodyModel& model_;
+  const body::BodyParams& given_;
   const Stage1Config& cfg_;
-  at::Tensor pose_, shape_, transl_;
 };
-
-body::BodyParams apply(const body::BodyParams& given, const BodyDeltas& d) {
-  body::BodyParams p = given;
-  const auto r = d.rotations.detach();
-  p.global_orient = given.global_orient.to(at::kFloat).reshape({3}) + r[0];
-  p.body_pose = given.body_pose.to(at::kFloat).reshape({63}) + r.slice(0, 1).reshape({63});
-  p.transl = given.transl.to(at::kFloat).reshape({3}) + d.translation.detach();
-  p.betas = given.betas.to(at::kFloat).clone();
-  if (d.betas.numel() > 0) p.betas.slice(0, 0, d.betas.numel()).add_(d.betas.detach());
-  return p;
-}
 
 BodyDeltas scaled(const BodyDeltas& d, double s) {
   return {d.rotations.detach() * s, d.translation.detach() * s, d.betas.detach() * s};
@@ -241,6 +202,41 @@ std::int64_t self_intersections(const body::BodyModel& model, const body::BodyPa
 }
 
 }  // namespace
+
+at::Tensor offset_body_vertices(const body::BodyModel& model, const body::BodyParams& base,
+                                const BodyDeltas& d) {
+  const auto full = model.full_pose(base);  // (55,3)
+  const auto pose =
+      at::cat({full.slice(0, 0, kRefinedJoints) + d.rotations, full.slice(0, kRefinedJoints)});
+  auto shape = model.shape_vector(base);  // (S)
+  if (d.betas.defined() && d.betas.numel() > 0)
+    shape =
+        at::cat({shape.slice(0, 0, d.betas.numel()) + d.betas, shape.slice(0, d.betas.numel())});
+  const auto transl = base.transl.to(at::kFloat).reshape({3}) + d.translation;
+  return model.forward(pose.unsqueeze(0), shape.unsqueeze(0), transl.view({1, 3})).vertices[0];
+}
+
+body::BodyParams apply(const body::BodyParams& base, const BodyDeltas& d) {
+  body::BodyParams p = base;
+  const auto r = d.rotations.detach();
+  p.global_orient = base.global_orient.to(at::kFloat).reshape({3}) + r[0];
+  p.body_pose = base.body_pose.to(at::kFloat).reshape({63}) + r.slice(0, 1).reshape({63});
+  p.transl = base.transl.to(at::kFloat).reshape({3}) + d.translation.detach();
+  p.betas = base.betas.to(at::kFloat).clone();
+  if (d.betas.defined() && d.betas.numel() > 0)
+    p.betas.slice(0, 0, d.betas.numel()).add_(d.betas.detach());
+  return p;
+}
+
+at::Tensor body_prior(const BodyDeltas& d, const BodyPrior& w) {
+  const double sigma = w.pose_sigma_deg * kDegree;
+  const auto sq = d.rotations.pow(2).sum(1);
+  auto p = w.lambda_pose * (sq / (sq + sigma * sigma)).sum() +
+           w.lambda_translation * d.translation.pow(2).sum() /
+               (w.translation_sigma * w.translation_sigma);
+  if (d.betas.defined() && d.betas.numel() > 0) p = p + w.lambda_shape * d.betas.pow(2).sum();
+  return p;
+}
 
 at::Tensor distance_to_foreground(const at::Tensor& foreground) {
   const std::int64_t h = foreground.size(0), w = foreground.size(1);

@@ -21,6 +21,7 @@
 #include <vector>
 
 #include "dama/body/body_model.h"
+#include "dama/body/skeleton.h"
 #include "dama/recon/config.h"
 #include "dama/recon/optimisation.h"
 #include "dama/recon/training_data.h"
@@ -42,6 +43,27 @@ struct BodyRefinement {
 BodyRefinement refine_body(const std::vector<View>& views, const body::BodyModel& model,
                            const body::BodyParams& given, const Stage1Config& config,
                            const Checkpointer* checkpoints = nullptr, int checkpoint_every = 0);
+
+// The refined quantities, as offsets from a body fit.
+struct BodyDeltas {
+  at::Tensor rotations;    // (22,3) axis-angle added to the global orientation and body joints
+  at::Tensor translation;  // (3)
+  at::Tensor betas;        // (B) added to the first B betas (B may be 0, or undefined)
+};
+constexpr int kRefinedJoints = 1 + body::kNumBodyJoints;  // the global orientation + 21 joints
+
+// Vertices (V,3) of `base` moved by `d`, differentiable in d.
+at::Tensor offset_body_vertices(const body::BodyModel& model, const body::BodyParams& base,
+                                const BodyDeltas& d);
+// `base` moved by `d` (detached).
+body::BodyParams apply(const body::BodyParams& base, const BodyDeltas& d);
+
+// λ_θ Σ_j ρ(‖Δθ_j‖) with Geman–McClure ρ(x) = x² / (x² + σ²) (one badly wrong joint can still
+// move), + λ_t ‖Δt‖² / σ_t² + λ_β ‖Δβ‖². A scalar tensor, differentiable in d.
+struct BodyPrior {
+  double lambda_pose, pose_sigma_deg, lambda_translation, translation_sigma, lambda_shape;
+};
+at::Tensor body_prior(const BodyDeltas& d, const BodyPrior& weights);
 
 // Euclidean distance (pixels) from every pixel centre to the nearest foreground pixel centre,
 // 0 on the foreground; +inf everywhere when there is none. foreground: (H,W) bool → (H,W) float32.

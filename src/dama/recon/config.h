@@ -78,6 +78,14 @@ struct Stage3Config {  // per-layer geometry + appearance, then joint refinement
   bool joint_scales = true;            // … and every fitted layer's scales and opacities
   bool optimise_opacity = true;    // per-layer opacities (authors: fixed 0.999); soft silhouettes
   double initial_opacity = 0.999;  // of every fitted layer's Gaussians
+  // The joint step also corrects the body's pose and placement (the 22 rotations and the
+  // translation; the shape stays) through the composite's colour and mask terms, under
+  // stage 1's robust prior towards the body it starts from, with these weights.
+  bool joint_body = false;
+  double joint_body_lr_pose = 1e-3;             // rad, decayed to 1e-3 of it
+  double joint_body_lr_translation = 4e-4;      // m, likewise
+  double joint_body_lambda_pose = 0.02;         // Σ_j ρ(‖Δθ_j‖), Geman–McClure, σ 8°
+  double joint_body_lambda_translation = 0.02;  // ‖Δt‖² / (5 cm)²
 };
 
 struct ReconConfig {

@@ -130,7 +130,8 @@ std::pair<double, double> train_view_label_miou(const StageContext& ctx,
 
 // Stages 1–3 of DAMA, with the label-lifting diagnostics in `summary`.
 avatar::LayeredAvatar run_stages(const StageContext& ctx, const ReconstructOptions& o,
-                                 ReconstructSummary& summary, avatar::FaceLabels& face_labels) {
+                                 ReconstructSummary& summary, avatar::FaceLabels& face_labels,
+                                 body::BodyParams* refined_body) {
   LiftedLabels lifted;
   {
     StageTimer t(summary.stage_seconds["stage1"]);
@@ -147,7 +148,7 @@ avatar::LayeredAvatar run_stages(const StageContext& ctx, const ReconstructOptio
   }
   face_labels.stage2 = lifted.face_labels.clone();
   StageTimer t(summary.stage_seconds["stage3"]);
-  return fit_layers(ctx, o.config.stage3, lifted);
+  return fit_layers(ctx, o.config.stage3, lifted, refined_body);
 }
 
 // Replaces the given fit by its refinement (kept as ref.given_params).
@@ -190,6 +191,7 @@ ReconstructSummary reconstruct(const ReconstructOptions& o) {
   StageContext ctx;
   ctx.data = &data;
   ctx.rig = &rig;
+  ctx.body = &ref.params;
   ctx.posed = model::pose_rig(rig, ref.params);
   ctx.canonical = model::pose_rig(rig, body::canonical_params(ref.params));
   ctx.seed = o.config.seed;
@@ -207,8 +209,15 @@ ReconstructSummary reconstruct(const ReconstructOptions& o) {
     avatar = fit_plain_2dgs(ctx, s3, 4 * s3.iterations_per_layer + s3.joint_iterations);
   } else {
     avatar::FaceLabels face_labels;
-    avatar = run_stages(ctx, o, summary, face_labels);
+    body::BodyParams body = ref.params;
+    avatar = run_stages(ctx, o, summary, face_labels, &body);
     avatar.face_labels = face_labels;
+    if (o.config.stage3.joint_body) {  // the avatar stands on the body stage 3 left
+      if (!ref.given_params) ref.given_params = ref.params;
+      ref.params = body;
+      ctx.body = &ref.params;
+      ctx.posed = model::pose_rig(rig, ref.params);
+    }
   }
   avatar.body = ref;
   avatar.config = config_to_json(o.config);

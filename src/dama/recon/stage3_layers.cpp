@@ -3,6 +3,8 @@
 #include <ATen/ATen.h>
 
 #include <algorithm>
+#include <cmath>
+#include <optional>
 
 #include "dama/core/labels.h"
 #include "dama/core/log.h"
@@ -12,6 +14,7 @@
 #include "dama/geometry/rotation.h"
 #include "dama/losses/anchored_losses.h"
 #include "dama/losses/regularisers.h"
+#include "dama/recon/body_refinement.h"
 #include "dama/recon/stage_common.h"
 #include "dama/recon/stages.h"
 #include "dama/recon/visual_hull.h"
@@ -225,10 +228,26 @@ void fit_one_layer(const StageContext& ctx, const Stage3Config& cfg, LayerState&
   ctx.checkpoints->save_finished(stage, named_tensors(groups));
 }
 
+// The body of the joint step: pose offsets from ctx.body and the surface they pose.
+struct JointBody {
+  BodyDeltas deltas{at::zeros({kRefinedJoints, 3}), at::zeros({3}), at::Tensor()};
+  model::AnchorSurface surface(const StageContext& ctx) const {
+    const auto v = offset_body_vertices(ctx.rig->fine, *ctx.body, deltas);
+    return model::surface_from_vertices(*ctx.rig, v, v.slice(0, 0, ctx.rig->coarse.num_vertices()))
+        .surface;
+  }
+  at::Tensor prior(const Stage3Config& cfg) const {
+    return body_prior(
+        deltas, {cfg.joint_body_lambda_pose, 8.0, cfg.joint_body_lambda_translation, 0.05, 0.0});
+  }
+};
+
 // `fixed`: drawn in the composite with their colours, not optimised (the skin under garments).
-void refine_jointly(const StageContext& ctx, const Stage3Config& cfg,
-                    std::vector<LayerState>& layers, const std::vector<LayerState>& fixed) {
-  if (cfg.joint_iterations <= 0) return;
+// With cfg.joint_body the body's pose moves too; returns its offsets from ctx.body (else none).
+std::optional<BodyDeltas> refine_jointly(const StageContext& ctx, const Stage3Config& cfg,
+                                         std::vector<LayerState>& layers,
+                                         const std::vector<LayerState>& fixed) {
+  if (cfg.joint_iterations <= 0) return std::nullopt;
   const auto& surface = ctx.posed.surface;
   const double pos_lr = cfg.lr_position * ctx.data->rig_radius;
   std::vector<ParamGroup> groups;
@@ -239,7 +258,15 @@ void refine_jointly(const StageContext& ctx, const Stage3Config& cfg,
     groups.insert(groups.end(), p.begin(), p.end());
     if (cfg.joint_rotations) groups.push_back({prefix + "rot_rel", &l.g.rot_rel, cfg.lr_rotation});
   }
-  if (groups.empty()) return;
+  if (groups.empty()) return std::nullopt;
+  const bool move_body = cfg.joint_body && ctx.body != nullptr;
+  JointBody body;
+  if (move_body) {
+    // Decayed, so that the body settles before the garments' last steps.
+    groups.push_back({"body_rotations", &body.deltas.rotations, cfg.joint_body_lr_pose, true});
+    groups.push_back(
+        {"body_translation", &body.deltas.translation, cfg.joint_body_lr_translation, true});
+  }
   if (cfg.joint_colors) {
     for (auto& l : layers)
       groups.push_back({label_name(l.label) + "_color", &l.g.features, cfg.lr_color, true});
@@ -252,7 +279,11 @@ void refine_jointly(const StageContext& ctx, const Stage3Config& cfg,
         groups.push_back({prefix + "opacity", &l.g.opacity_logit, cfg.lr_opacity});
     }
   }
-  if (ctx.checkpoints->restore_finished("stage3_joint", named_tensors(groups))) return;
+  const auto result = [&]() -> std::optional<BodyDeltas> {
+    if (!move_body) return std::nullopt;
+    return body.deltas;
+  };
+  if (ctx.checkpoints->restore_finished("stage3_joint", named_tensors(groups))) return result();
   StageOptimizer opt(groups, cfg.joint_iterations);
   const int start = ctx.checkpoints->restore("stage3_joint", opt);
   constexpr int kClasses = kNumLabels - 1;
@@ -272,8 +303,9 @@ void refine_jointly(const StageContext& ctx, const Stage3Config& cfg,
     const auto bg = random_vector(rng, 3);
     std::vector<model::GaussianGeometry> parts;
     std::vector<at::Tensor> features;
+    const model::AnchorSurface posed = move_body ? body.surface(ctx) : surface;
     for (std::size_t i = 0; i < drawn.size(); ++i) {
-      parts.push_back(model::to_world(drawn[i]->g, surface));
+      parts.push_back(model::to_world(drawn[i]->g, posed));
       features.push_back(at::cat({drawn[i]->g.features, onehots[i]}, 1));
     }
     render::RasterSettings rs;
@@ -287,6 +319,7 @@ void refine_jointly(const StageContext& ctx, const Stage3Config& cfg,
     if (cfg.joint_scales) {
       for (const auto& l : layers) loss = loss + scale_loss(cfg, l);
     }
+    if (move_body) loss = loss + body.prior(cfg);
     opt.zero_grad();
     loss.backward();
     opt.step(it);
@@ -297,6 +330,7 @@ void refine_jointly(const StageContext& ctx, const Stage3Config& cfg,
   bar.finish();
   detach_all(groups);
   ctx.checkpoints->save_finished("stage3_joint", named_tensors(groups));
+  return result();
 }
 
 // Stacking bases of the seeded layers as the finished avatar will have them (the skin under
@@ -325,7 +359,7 @@ void stack_seeds(const model::AnchorSurface& surface, std::vector<LayerState>& l
 }  // namespace
 
 avatar::LayeredAvatar fit_layers(const StageContext& ctx, const Stage3Config& cfg,
-                                 const LiftedLabels& lifted) {
+                                 const LiftedLabels& lifted, body::BodyParams* refined_body) {
   const auto& surface = ctx.posed.surface;
   const at::Tensor mean_colors = label_mean_colors(*ctx.data);
   std::vector<LayerState> layers;
@@ -372,7 +406,18 @@ avatar::LayeredAvatar fit_layers(const StageContext& ctx, const Stage3Config& cf
     for (auto& u : under)
       fill_skin_colors(ctx, model::AnchoredGaussians{}, u.g, mean_colors[kSkin]);
   }
-  refine_jointly(ctx, cfg, layers, under);
+  const std::optional<BodyDeltas> moved = refine_jointly(ctx, cfg, layers, under);
+  model::PosedRig final_body = ctx.posed;
+  if (moved && ctx.body) {
+    const body::BodyParams params = apply(*ctx.body, *moved);
+    final_body = model::pose_rig(*ctx.rig, params);
+    if (refined_body) *refined_body = params;
+    log_info("stage 3: joint refinement moved the body by ",
+             moved->translation.norm().item<double>() * 1000, " mm and up to ",
+             moved->rotations.norm(2, 1).max().item<double>() * 180 / M_PI, "° at a joint");
+  } else if (refined_body && ctx.body) {
+    *refined_body = *ctx.body;
+  }
 
   avatar::LayeredAvatar out;
   for (int label : default_layer_order()) {
@@ -384,8 +429,8 @@ avatar::LayeredAvatar fit_layers(const StageContext& ctx, const Stage3Config& cf
     if (label == kSkin && !under.empty() && out.find("skin") < 0)
       out.layers.push_back({"skin", kSkin, std::move(under.front().g)});
   }
-  avatar::restack(out, surface);
-  const std::int64_t lowered = avatar::keep_clear_of_the_body(out, ctx.posed);
+  avatar::restack(out, final_body.surface);
+  const std::int64_t lowered = avatar::keep_clear_of_the_body(out, final_body);
   if (lowered > 0)
     log_info("stage 3: lowered ", lowered, " Gaussians that reached into another body part");
   return out;

@@ -18,6 +18,7 @@ namespace dama::recon {
 struct StageContext {
   const TrainingData* data = nullptr;
   const model::BodyRig* rig = nullptr;
+  const body::BodyParams* body = nullptr;  // the body `posed` is posed in
   model::PosedRig posed;
   model::PosedRig canonical;
   std::uint64_t seed = 0;
@@ -40,10 +41,12 @@ LiftedLabels lift_labels(const StageContext& ctx, const Stage1Config& config,
 std::int64_t refine_face_labels(const StageContext& ctx, const Stage2Config& config,
                                 LiftedLabels& lifted);
 
-// Stage 3: per-layer geometry + appearance, then a joint refinement of garment positions.
-// The layers come out in the default stacking order (core/labels.h), restacked.
+// Stage 3: per-layer geometry + appearance, then a joint refinement of garment positions (and,
+// with config.joint_body, of the body's pose: *refined_body then receives it, ctx.body otherwise).
+// The layers come out in the default stacking order (core/labels.h), restacked on that body.
 avatar::LayeredAvatar fit_layers(const StageContext& ctx, const Stage3Config& config,
-                                 const LiftedLabels& lifted);
+                                 const LiftedLabels& lifted,
+                                 body::BodyParams* refined_body = nullptr);
 
 // The plain 2DGS baseline (dama bench): one free surfel per anchor face × copies_garment, all in
 // one layer labelled background (it has no labels), `iterations` steps of L_c (random
