@@ -52,6 +52,8 @@ const std::vector<Variant>& all_variants() {
       {"2dgs", "plain 2DGS", [](dama::recon::ReconConfig& c) { c.method = "2dgs"; }},
       {"no_body_refinement", "the body fit as given (no refinement)",
        [](dama::recon::ReconConfig& c) { c.stage1.refine_body = false; }},
+      {"joint_body", "the body refined in stage 3's joint step too",
+       [](dama::recon::ReconConfig& c) { c.stage3.joint_body = true; }},
       // Stage-3 recipe ablations (one switch each, then all of them: the previous recipe).
       {"no_hull", "offsets start on the body, not at the visual hull",
        [](dama::recon::ReconConfig& c) { c.stage3.init_offsets_from_hull = false; }},
@@ -302,7 +304,7 @@ std::string tables(const Args& a, const std::vector<int>& subjects, const Runs& 
         "PR exact (%) ↓ | reconstruct (s) |\n| --- | ---: | ---: | ---: | ---: | ---: | ---: | "
         "---: | "
         "---: | ---: | ---: |\n";
-  variant_rows(md, runs, {"dama", "no_body_refinement"},
+  variant_rows(md, runs, {"dama", "no_body_refinement", "joint_body"},
                {{"/metrics/body_error/given/joint_mm", 1},
                 {"/metrics/body_error/refined/joint_mm", 1},
                 {"/metrics/body_error/given/vertex_mm", 1},
