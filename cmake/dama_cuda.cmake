@@ -4,7 +4,10 @@
 # (test_cuda_kernels) and the benchmark (bench_cuda_rasterizer) need no libtorch either: they
 # compare against the CPU kernels built as a standalone library. Sets DAMA_HAVE_CUDA.
 set(DAMA_HAVE_CUDA OFF)
-if(NOT DAMA_CUDA STREQUAL "OFF")
+if(DAMA_FUZZ OR DAMA_SANITIZE)
+  # Their instrumentation flags are the host compiler's, not nvcc's.
+  message(STATUS "dama: the CUDA kernels are not built in the fuzzing or sanitizer build")
+elseif(NOT DAMA_CUDA STREQUAL "OFF")
   include(CheckLanguage)
   check_language(CUDA)
   if(CMAKE_CUDA_COMPILER)

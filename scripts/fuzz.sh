@@ -22,7 +22,7 @@ DAMA_SETUP_NO_BUILD=$no_build DAMA_SETUP_EXTRA_PACKAGES="clang-14 libclang-rt-14
 dama="$PWD/build/apps/dama/dama"
 if [ ! -f "$build_dir/CMakeCache.txt" ]; then
   CXX=clang++-14 cmake -S . -B "$build_dir" -DCMAKE_BUILD_TYPE=Release -DDAMA_FUZZ=ON \
-    -DDAMA_BUILD_TESTS=OFF -DDAMA_BUILD_BENCH=OFF -DDAMA_PYTHON=OFF -DDAMA_CUDA=OFF > /dev/null
+    -DDAMA_BUILD_TESTS=OFF -DDAMA_BUILD_BENCH=OFF -DDAMA_PYTHON=OFF > /dev/null
 fi
 cmake --build "$build_dir" --target fuzz_all -j "$(nproc)"
 

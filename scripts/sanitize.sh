@@ -16,7 +16,7 @@ flags="-fsanitize=address,undefined -fno-sanitize-recover=undefined -fno-omit-fr
 start=$(date +%s)
 if [ ! -f "$build_dir/CMakeCache.txt" ]; then
   cmake -S . -B "$build_dir" -DCMAKE_BUILD_TYPE=Release -DDAMA_BUILD_BENCH=OFF -DDAMA_PYTHON=OFF \
-    -DDAMA_SANITIZE=ON -DDAMA_CUDA=OFF \
+    -DDAMA_SANITIZE=ON \
     -DCMAKE_CXX_FLAGS="$flags" -DCMAKE_EXE_LINKER_FLAGS="-fsanitize=address,undefined" \
     -DCMAKE_SHARED_LINKER_FLAGS="-fsanitize=address,undefined"
 fi
