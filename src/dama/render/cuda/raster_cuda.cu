@@ -355,7 +355,12 @@ bool device_available(std::string* why) {
     if (why) *why = device_name() + ": " + cudaGetErrorString(image);
     return false;
   }
-  keep_pool_memory();
+  try {
+    keep_pool_memory();
+  } catch (const std::runtime_error& err) {
+    if (why) *why = err.what();
+    return false;
+  }
   return true;
 }
 
