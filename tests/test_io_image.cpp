@@ -174,6 +174,12 @@ TEST(ImageCorrupt, MissingEmptyGarbageTruncatedNamed) {
   huge.replace(ihdr, 8, std::string("\x00\x00\x9c\x40\x00\x00\x9c\x40", 8));
   test::write_bytes(dir / "huge.png", huge);
   EXPECT_DAMA_ERROR(io::read_image(dir / "huge.png"), "too large");
+  // Found by fuzzing: bytes of no known format were taken for a TGA (it has no signature) and
+  // decoded for seconds into a 2080 x 6188 image of zeros.
+  test::write_bytes(dir / "tga.png", std::string("\xff\x00\x0a\x0a\x0a\x0a\x4a\x0a\x0a\x0a\x0a\x0a"
+                                                 "\xff\xc0\x00\x11\x08\x20\x18\x2c\x18\x03",
+                                                 22));
+  EXPECT_DAMA_ERROR(io::read_image(dir / "tga.png"), "not of any known type");
 
   io::write_label_png(dir / "m.png", at::zeros({64, 64}, at::kByte));
   const std::string mask = read_file(dir / "m.png");

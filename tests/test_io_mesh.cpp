@@ -290,6 +290,17 @@ TEST(PlyCorrupt, BadHeadersNamed) {
              "ply\nformat ascii 1.0\nelement vertex 1\nproperty float x\nproperty float x\n"
              "property float y\nproperty float z\nend_header\n0 0 0 0\n",
              "property 'x' of element 'vertex' declared twice");
+  // Found by fuzzing: a NUL byte hid the rest of an element line (its count parsed, its name
+  // swallowed), and 2·10^13 rows of an element without properties were walked one by one.
+  expect_bad("nul.ply",
+             std::string("ply\nformat ascii 1.0\nelement face 22222222222222") + '\0' +
+                 "ertex\nend_header\n",
+             "contains a NUL byte");
+  test::write_bytes(dir / "empty_rows.ply",
+                    "ply\nformat binary_little_endian 1.0\nelement face 22222222222222\n"
+                    "element vertex 0\nproperty float x\nend_header\n");
+  const io::PlyContent rows = io::read_ply(dir / "empty_rows.ply", {{"face", {}}});  // at once
+  EXPECT_EQ(rows.header.elements.front().count, 22222222222222);
 }
 
 TEST(PlyCorrupt, BadAsciiValuesAndIndicesNamed) {

@@ -16,6 +16,10 @@
 #define STB_IMAGE_IMPLEMENTATION
 #define STB_IMAGE_WRITE_IMPLEMENTATION
 #define STBI_FAILURE_USERMSG
+// TGA has no signature: stb's last-resort TGA loader took any unrecognised bytes for one (a
+// 52-byte file became a 2080 x 6188 image of zeros, decoded for seconds). Every other format
+// stb reads is recognised by its first bytes.
+#define STBI_NO_TGA
 #include <stb_image.h>
 #include <stb_image_write.h>
 

@@ -270,6 +270,7 @@ PlyHeader read_ply_header(const fs::path& path) {
     ++line_no;
     if (!line.empty() && line.back() == '\r') line.pop_back();
     if (static_cast<std::size_t>(in.tellg()) > kMaxHeaderBytes) bad("header too long");
+    if (line.find('\0') != std::string::npos) bad("contains a NUL byte");
     if (line_no == 1) {
       require(line == "ply", source, "not a PLY file (first line is not 'ply')");
       continue;
@@ -370,6 +371,7 @@ PlyContent read_ply(const fs::path& path, const PlyRequest& request) {
         }
       }
     }
+    if (element.properties.empty()) continue;  // rows of nothing: no bytes to read, however many
     for (std::int64_t row = 0; row < element.count; ++row) {
       values.row = row;
       for (std::size_t i = 0; i < element.properties.size(); ++i) {
