@@ -155,15 +155,6 @@ Run run_pixel_by_pixel(const Scene& s, const CameraParams& cam, const Cotangents
   return r;
 }
 
-double relative_error(const std::vector<float>& a, const std::vector<float>& b) {
-  double diff = 0, scale = 0;
-  for (size_t i = 0; i < b.size(); ++i) {
-    diff = std::max(diff, std::fabs(double(a[i]) - b[i]));
-    scale = std::max(scale, std::fabs(double(b[i])));
-  }
-  return scale > 0 ? diff / scale : diff;
-}
-
 void expect_same_render(const Scene& scene, const CameraParams& cam) {
   const Cotangents cot = random_cotangents(cam, scene.channels, 3);
   const Run ref = run_cpu(scene, cam, cot);
@@ -174,11 +165,11 @@ void expect_same_render(const Scene& scene, const CameraParams& cam) {
   EXPECT_EQ(got.normals, ref.normals);
   EXPECT_EQ(got.median, ref.median);
   EXPECT_EQ(got.last, ref.last);
-  EXPECT_LT(relative_error(got.d_means, ref.d_means), 1e-5);
-  EXPECT_LT(relative_error(got.d_quats, ref.d_quats), 1e-5);
-  EXPECT_LT(relative_error(got.d_scales, ref.d_scales), 1e-5);
-  EXPECT_LT(relative_error(got.d_opacities, ref.d_opacities), 1e-5);
-  EXPECT_LT(relative_error(got.d_features, ref.d_features), 1e-5);
+  EXPECT_LT(scale_error(got.d_means, ref.d_means), 1e-5);
+  EXPECT_LT(scale_error(got.d_quats, ref.d_quats), 1e-5);
+  EXPECT_LT(scale_error(got.d_scales, ref.d_scales), 1e-5);
+  EXPECT_LT(scale_error(got.d_opacities, ref.d_opacities), 1e-5);
+  EXPECT_LT(scale_error(got.d_features, ref.d_features), 1e-5);
   const auto max_abs = [](const std::vector<float>& v) {
     double m = 0;
     for (float x : v) m = std::max(m, std::fabs(double(x)));

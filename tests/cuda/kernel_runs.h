@@ -2,6 +2,7 @@
 // One forward + backward of a scene through the CPU kernels and through the CUDA kernels, on host
 // arrays (the CUDA run copies to the device and back). Shared by test_cuda_kernels and
 // bench_cuda_rasterizer.
+#include <cmath>
 #include <cstdint>
 #include <limits>
 #include <random>
@@ -164,6 +165,19 @@ struct DeviceRun {
                                    d_features.ptr});
   }
 };
+
+// max |a − b| / max |b|: the error relative to the array's scale (the "relative" for
+// arrays whose elements cross zero); infinite where a non-finite value differs.
+inline double scale_error(const std::vector<float>& a, const std::vector<float>& b) {
+  double diff = 0, scale = 0;
+  for (size_t i = 0; i < b.size(); ++i) {
+    if (std::isfinite(a[i]) != std::isfinite(b[i])) return INFINITY;
+    if (!std::isfinite(b[i])) continue;
+    diff = std::max(diff, std::fabs(double(a[i]) - b[i]));
+    scale = std::max(scale, std::fabs(double(b[i])));
+  }
+  return scale > 0 ? diff / scale : diff;
+}
 
 inline Run run_cuda(const Scene& s, const CameraParams& cam, const Cotangents& cot) {
   DeviceRun d(s, cam, cot);

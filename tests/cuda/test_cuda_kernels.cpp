@@ -73,19 +73,6 @@ std::vector<Case> cases() {
   return out;
 }
 
-// max |a − b| / max |b|: the error relative to the array's scale (the "relative" for
-// arrays whose elements cross zero); infinite where a non-finite value differs.
-double scale_error(const std::vector<float>& a, const std::vector<float>& b) {
-  double diff = 0, scale = 0;
-  for (size_t i = 0; i < b.size(); ++i) {
-    if (std::isfinite(a[i]) != std::isfinite(b[i])) return INFINITY;
-    if (!std::isfinite(b[i])) continue;
-    diff = std::max(diff, std::fabs(double(a[i]) - b[i]));
-    scale = std::max(scale, std::fabs(double(b[i])));
-  }
-  return scale > 0 ? diff / scale : diff;
-}
-
 // Elements outside |a − b| ≤ 1e-3 |b| + 1e-6 max |b|: catches small elements that are wrong
 // although tiny against the array's largest.
 int64_t elements_off(const std::vector<float>& a, const std::vector<float>& b) {
