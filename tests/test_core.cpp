@@ -205,6 +205,13 @@ TEST(Progress, LineHasStageCountsRateEtaAndValues) {
   EXPECT_NE(line.find("loss=0.125"), std::string::npos) << line;
 }
 
+TEST(Progress, ResumedLoopRatesOnlyTheIterationsItRan) {
+  const std::string line = ProgressBar::format_line("stage1", 150, 200, 10.0, {}, 100);
+  EXPECT_NE(line.find("stage1 150/200 (75%)"), std::string::npos) << line;
+  EXPECT_NE(line.find("5.00 it/s"), std::string::npos) << line;
+  EXPECT_NE(line.find("ETA 00:10"), std::string::npos) << line;
+}
+
 TEST(Progress, ObserverSeesEveryUpdateAndCanStopTheLoop) {
   std::vector<std::string> seen;
   set_progress_observer(

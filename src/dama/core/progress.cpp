@@ -2,6 +2,7 @@
 
 #include <unistd.h>
 
+#include <algorithm>
 #include <cmath>
 #include <cstdio>
 #include <iostream>
@@ -48,11 +49,11 @@ ProgressBar::~ProgressBar() {
 }
 
 std::string ProgressBar::format_line(const std::string& stage, long done, long total,
-                                     double elapsed_s, const Values& values) {
+                                     double elapsed_s, const Values& values, long resumed_at) {
   std::ostringstream out;
   out << stage << " " << done << "/" << total;
   if (total > 0) out << " (" << static_cast<int>(100.0 * done / total) << "%)";
-  const double rate = elapsed_s > 0 ? done / elapsed_s : 0.0;
+  const double rate = elapsed_s > 0 ? (done - resumed_at) / elapsed_s : 0.0;
   char buf[64];
   std::snprintf(buf, sizeof buf, " %.2f it/s", rate);
   out << buf;
@@ -66,6 +67,8 @@ std::string ProgressBar::format_line(const std::string& stage, long done, long t
 }
 
 void ProgressBar::update(long done, const Values& values) {
+  // A loop resumed from a checkpoint reports its first iteration as one past the checkpoint's.
+  if (done_ < 0) resumed_at_ = std::max(0L, done - 1);
   done_ = done;
   if (!values.empty()) values_ = values;
   if (progress_observer()) progress_observer()(stage_, done, total_, values_);
@@ -87,7 +90,8 @@ void ProgressBar::finish() {
 
 void ProgressBar::draw(bool final_line) {
   const double elapsed = std::chrono::duration<double>(Clock::now() - start_).count();
-  const std::string line = format_line(stage_, done_, total_, elapsed, values_);
+  const std::string line =
+      format_line(stage_, std::max(0L, done_), total_, elapsed, values_, resumed_at_);
   if (tty_) {
     std::cerr << "\r\033[2K" << line << (final_line ? "\n" : "") << std::flush;
   } else {

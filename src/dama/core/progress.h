@@ -24,9 +24,10 @@ class ProgressBar {
   // Prints the final line once (also called by the destructor).
   void finish();
 
-  // The text of one progress line, for tests and logs.
+  // The text of one progress line, for tests and logs. resumed_at: the iterations already done
+  // when the clock started (a resumed run), left out of the rate and the ETA.
   static std::string format_line(const std::string& stage, long done, long total, double elapsed_s,
-                                 const Values& values);
+                                 const Values& values, long resumed_at = 0);
 
  private:
   using Clock = std::chrono::steady_clock;
@@ -34,7 +35,8 @@ class ProgressBar {
 
   std::string stage_;
   long total_;
-  long done_ = 0;
+  long done_ = -1;  // no update yet
+  long resumed_at_ = 0;
   Values values_;
   double line_interval_s_;
   bool tty_;
