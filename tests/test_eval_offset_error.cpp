@@ -1,7 +1,10 @@
-// The offset-error metric on hand-made cases with known answers, and the ray queries under it.
+// The offset-error metric on hand-made cases with known answers, the ray queries under it, and
+// the skin the per-layer Chamfer distance counts.
 #include <gtest/gtest.h>
 #include <torch/torch.h>
 
+#include "dama/core/labels.h"
+#include "dama/eval/evaluate.h"
 #include "dama/eval/offset_error.h"
 #include "dama/geometry/mesh_distance.h"
 #include "dama/geometry/primitives.h"
@@ -119,4 +122,26 @@ TEST(OffsetError, HistogramBinsAndClampsAndThePngIsWritten) {
   test::TempDir dir;
   eval::write_histogram_png(dir / "h.png", {{"a", {255, 0, 0}, h}, {"b", {0, 255, 0}, h}}, 10);
   EXPECT_TRUE(std::filesystem::exists(dir / "h.png"));
+}
+
+TEST(ChamferMeans, SkinCountsWhereTheLayersOverItLetHalfTheLightThrough) {
+  const model::AnchorSurface s = flat_surface(2);  // 8 faces
+  const auto half_extents = torch::full({s.faces.size(0), 2}, 0.1f);
+  model::InitOptions one;
+  avatar::LayeredAvatar a;
+  a.layers.push_back(
+      {"skin", kSkin, model::init_on_faces(torch::arange(8, torch::kLong), s, half_extents, one)});
+  // Faces 0-2: one opaque shirt Gaussian each; face 3: two at α 0.3 (½ < 0.7² = 0.49: covered);
+  // face 4: one at α 0.3 (0.7 of the light through: the skin is shown); faces 5-7: none.
+  auto shirt = model::init_on_faces(torch::tensor({0, 1, 2, 3, 3, 4}, torch::kLong), s,
+                                    half_extents, one);
+  const float logit_03 = std::log(0.3f / 0.7f);
+  shirt.opacity_logit.slice(0, 3).fill_(logit_03);
+  a.layers.push_back({"upper", kUpper, shirt});
+  const auto means = eval::chamfer_means(a, s);
+  ASSERT_EQ(means.size(), 2u);
+  EXPECT_EQ(means[1].size(0), 6);  // a garment keeps all of its Gaussians
+  const auto skin_all = model::means(a.layers[0].gaussians, s);
+  ASSERT_EQ(means[0].size(0), 4);
+  EXPECT_TRUE(torch::equal(means[0], skin_all.slice(0, 4)));  // faces 4-7
 }

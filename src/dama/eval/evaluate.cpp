@@ -118,16 +118,17 @@ void add_body_errors(const avatar::LayeredAvatar& avatar, const model::BodyRig& 
 constexpr double kHistogramRangeMm = 30;
 constexpr int kHistogramBins = 60;
 
-// Means of each layer's Gaussians for the Chamfer distance: a skin layer's Gaussians on faces
-// that another layer covers are the hidden body under the garments (the authors' "body
-// Gaussians", excluded from their Chamfer distance) and are left out.
+}  // namespace
+
 std::vector<at::Tensor> chamfer_means(const avatar::LayeredAvatar& a,
                                       const model::AnchorSurface& s) {
-  auto covered = at::zeros({s.faces.size(0)}, at::kBool);
+  auto log_transmittance = at::zeros({s.faces.size(0)}, at::kDouble);
   for (const auto& l : a.layers) {
-    if (l.label != kSkin && l.gaussians.size() > 0)
-      covered.index_fill_(0, l.gaussians.face_id, true);
+    if (l.label == kSkin || l.gaussians.size() == 0) continue;
+    const auto alpha = at::sigmoid(l.gaussians.opacity_logit.to(at::kDouble));
+    log_transmittance.index_add_(0, l.gaussians.face_id, at::log1p(-alpha).clamp_min(-100.0));
   }
+  const auto covered = log_transmittance < std::log(0.5);
   std::vector<at::Tensor> out;
   for (const auto& l : a.layers) {
     const auto m = model::means(l.gaussians, s);
@@ -138,8 +139,6 @@ std::vector<at::Tensor> chamfer_means(const avatar::LayeredAvatar& a,
   }
   return out;
 }
-
-}  // namespace
 
 EvalResult evaluate(const avatar::LayeredAvatar& avatar, const fs::path& data,
                     const EvalOptions& o) {

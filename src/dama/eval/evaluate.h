@@ -56,6 +56,15 @@ struct EvalResult {
 
 // Renders the avatar in its own body pose from every test view of the dataset at the data's
 // resolution, composited on white, and compares.
+// The means of each layer's Gaussians that the Chamfer distance compares with the true layers:
+// (N_i,3) per layer, in the avatar's order. A skin layer's Gaussians on faces that another layer
+// covers are the hidden body under the garments (the authors' "body Gaussians", excluded from
+// their Chamfer distance) and are left out. A face is covered when the other layers' Gaussians
+// anchored to it let less than half of the light through, Π (1 − α) < ½: where the fit has made a
+// garment transparent, the skin under it is what the avatar shows.
+std::vector<at::Tensor> chamfer_means(const avatar::LayeredAvatar& avatar,
+                                      const model::AnchorSurface& surface);
+
 EvalResult evaluate(const avatar::LayeredAvatar& avatar, const std::filesystem::path& data,
                     const EvalOptions& options = {});
 
