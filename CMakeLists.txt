@@ -56,7 +56,7 @@ find_path(NANOFLANN_INCLUDE_DIR nanoflann.hpp REQUIRED)
 include(cmake/dama_cuda.cmake)
 if(DAMA_HAVE_CUDA)
   message(STATUS "dama: CUDA rasterizer kernels built (${CMAKE_CUDA_ARCHITECTURES}); render::rasterize "
-                 "does not dispatch to them yet (it needs a CUDA libtorch: docs/rasterizer.md)")
+                 "runs them for CUDA tensors (which need a CUDA libtorch: docs/rasterizer.md)")
 endif()
 
 include_directories(SYSTEM ${STB_INCLUDE_DIR} ${NANOFLANN_INCLUDE_DIR})
@@ -93,6 +93,14 @@ dama_module(geometry  DEPS dama_core_base torch)
 dama_module(io        DEPS dama_geometry PkgConfig::LIBZIP ZLIB::ZLIB assimp::assimp)
 dama_module(body      DEPS dama_io dama_geometry)
 dama_module(render    DEPS dama_geometry)
+# A generated header, not a -D flag, says whether the CUDA kernels are linked: every module then
+# keeps compiling with the one shared precompiled header.
+set(DAMA_WITH_CUDA_KERNELS ${DAMA_HAVE_CUDA})
+configure_file(cmake/render_backends.h.in ${CMAKE_BINARY_DIR}/generated/dama/render/backends.h)
+target_include_directories(dama_render PUBLIC ${CMAKE_BINARY_DIR}/generated)
+if(DAMA_HAVE_CUDA)
+  target_link_libraries(dama_render PUBLIC dama_raster_cuda)
+endif()
 dama_module(losses    DEPS dama_render)
 dama_module(model     DEPS dama_body dama_render)
 dama_module(synth     DEPS dama_body dama_render dama_io)

@@ -37,7 +37,7 @@ say "device_check: built in $(($(date +%s) - start)) s"
 kernels_status=${PIPESTATUS[0]}
 "$build_dir/bench_cuda_rasterizer" --json "$out/bench.json" 2>&1 | tee -a "$log"
 
-reconstruction="not run: render::rasterize does not dispatch to the CUDA kernels yet (it needs a CUDA libtorch; docs/rasterizer.md)"
+reconstruction="not run: the reconstruction has no --device yet, and this script builds the kernels alone (dama itself needs its Debian libraries there; docs/rasterizer.md)"
 say "device_check: paper-preset reconstruction $reconstruction"
 {
   printf '{"kernels": %s, "bench": %s, "reconstruction": "%s", "kernels_exit_status": %d}\n' \

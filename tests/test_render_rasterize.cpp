@@ -627,4 +627,47 @@ TEST(Rasterize, BadInputNamesTheField) {
   bad.name = "cam7";
   bad.K[0] = -1;
   EXPECT_DAMA_ERROR(dama::render::rasterize(good, bad), "cam7");
+  s = good;
+  s.means = at::zeros({4, 3}, at::TensorOptions().device(at::kMeta));
+  EXPECT_DAMA_ERROR(dama::render::rasterize(s, cam), "splats.means");  // no kernels there
+}
+
+// Runs where this build has the CUDA kernels and libtorch sees a CUDA device (a CUDA libtorch on a
+// GPU machine: scripts/device_check.sh); skipped elsewhere.
+TEST(Rasterize, CudaTensorsGiveTheCpuImageAndGradients) {
+  if (!dama::render::cuda_kernels_built()) GTEST_SKIP() << "built without the CUDA kernels";
+  if (!torch::cuda::is_available()) GTEST_SKIP() << "no CUDA device visible to libtorch";
+  const Camera cam = test_camera(61, 47);
+  SceneSpec spec;
+  spec.channels = 5;
+  const Splats cpu = random_splats(spec, cam);
+  auto on = [](const at::Tensor& t, at::Device d) { return t.detach().to(d).requires_grad_(true); };
+  const at::Device gpu(at::kCUDA);
+  Splats dev{on(cpu.means, gpu), on(cpu.quats, gpu), on(cpu.scales, gpu), on(cpu.opacities, gpu),
+             on(cpu.features, gpu)};
+  Splats host{on(cpu.means, at::kCPU), on(cpu.quats, at::kCPU), on(cpu.scales, at::kCPU),
+              on(cpu.opacities, at::kCPU), on(cpu.features, at::kCPU)};
+  const RasterSettings st = settings_with_background(5, at::kFloat);
+  const RenderResult a = dama::render::rasterize(host, cam, st);
+  const RenderResult b = dama::render::rasterize(dev, cam, st);
+  const auto weights = at::rand({61, 47, 5});
+  for (const RenderResult* r : {&a, &b}) {
+    const auto w = weights.to(r->features.device());
+    ((r->features * w).sum() + r->alpha.sum() + r->depth.sum() + r->normals.sum()).backward();
+  }
+  auto near = [](const at::Tensor& x, const at::Tensor& y, double rel) {
+    const auto yc = y.detach().cpu();
+    return (x.detach().cpu() - yc).abs().max().item<double>() <=
+           rel * std::max(1.0, yc.abs().max().item<double>());
+  };
+  EXPECT_TRUE(near(b.features, a.features, 1e-5));
+  EXPECT_TRUE(near(b.alpha, a.alpha, 1e-5));
+  EXPECT_TRUE(near(b.depth, a.depth, 1e-5));
+  EXPECT_TRUE(near(b.normals, a.normals, 1e-5));
+  EXPECT_TRUE(near(b.median_depth, a.median_depth, 1e-5));
+  EXPECT_TRUE(near(dev.means.grad(), host.means.grad(), 1e-4));
+  EXPECT_TRUE(near(dev.quats.grad(), host.quats.grad(), 1e-4));
+  EXPECT_TRUE(near(dev.scales.grad(), host.scales.grad(), 1e-4));
+  EXPECT_TRUE(near(dev.opacities.grad(), host.opacities.grad(), 1e-4));
+  EXPECT_TRUE(near(dev.features.grad(), host.features.grad(), 1e-4));
 }

@@ -1,6 +1,7 @@
 // The autograd boundary: validates inputs, owns every buffer as a tensor and calls the plain-C++
-// CPU kernels. The background and the expected-depth division are ordinary libtorch ops on top of
-// the one custom autograd function.
+// kernels of the tensors' device (the CPU kernels; the CUDA ones for CUDA tensors, in a build with
+// them). The background and the expected-depth division are ordinary libtorch ops on top of the
+// one custom autograd function.
 #include "dama/render/rasterize.h"
 
 #include <torch/torch.h>
@@ -12,7 +13,11 @@
 #include "dama/core/error.h"
 #include "dama/geometry/rotation.h"
 #include "dama/geometry/small_vectors.h"
+#include "dama/render/backends.h"
 #include "dama/render/cpu/raster_cpu.h"
+#ifdef DAMA_WITH_CUDA_KERNELS
+#include "dama/render/cuda/raster_cuda.h"
+#endif
 
 namespace dama::render {
 namespace {
@@ -195,6 +200,72 @@ variable_list backward_impl(AutogradContext* ctx, const variable_list& grads) {
   return {d_means, d_quats, d_scales, d_opacities, d_features, at::Tensor(), at::Tensor()};
 }
 
+#ifdef DAMA_WITH_CUDA_KERNELS
+// The CUDA kernels' forward state (device buffers) rides in the autograd context as a byte tensor
+// that owns it: freed with the graph, whether or not the backward runs.
+at::Tensor hold_cuda_state(cuda::ForwardStatePtr state) {
+  return at::from_blob(
+      state.release(), {1},
+      [](void* p) { cuda::ForwardStateDeleter()(static_cast<cuda::ForwardState*>(p)); },
+      at::TensorOptions().dtype(at::kByte));
+}
+
+template <typename S>
+variable_list forward_cuda(AutogradContext* ctx, const at::Tensor& means, const at::Tensor& quats,
+                           const at::Tensor& scales, const at::Tensor& opacities,
+                           const at::Tensor& features, const cpu::CameraParams& cam) {
+  const cpu::SplatInputs<S> in = splat_inputs<S>(means, quats, scales, opacities, features);
+  const int64_t H = cam.height, W = cam.width, C = in.channels;
+  const auto opts = means.options();
+  const at::Tensor out_features = at::empty({H, W, C}, opts), alpha = at::empty({H, W, 1}, opts),
+                   depth_sum = at::empty({H, W, 1}, opts), normals = at::empty({H, W, 3}, opts),
+                   median = at::empty({H, W, 1}, opts), final_T = at::empty({H, W}, opts),
+                   last = at::empty({H, W}, opts.dtype(at::kInt));
+  const cpu::ForwardOutputs<S> out{out_features.data_ptr<S>(), alpha.data_ptr<S>(),
+                                   depth_sum.data_ptr<S>(),    normals.data_ptr<S>(),
+                                   median.data_ptr<S>(),       final_T.data_ptr<S>(),
+                                   last.data_ptr<int32_t>()};
+  ctx->save_for_backward({means, quats, scales, opacities, features});
+  auto& sd = ctx->saved_data;
+  sd["cuda_state"] = hold_cuda_state(cuda::forward<S>(in, cam, out));
+  sd["final_T"] = final_T;
+  sd["last"] = last;
+  sd["camera"] = pod_to_tensor(&cam, sizeof cam);
+  ctx->mark_non_differentiable({median});
+  return {out_features, alpha, depth_sum, normals, median};
+}
+
+template <typename S>
+variable_list backward_cuda(AutogradContext* ctx, const variable_list& grads) {
+  const variable_list saved = ctx->get_saved_variables();
+  const at::Tensor &means = saved[0], &quats = saved[1], &scales = saved[2], &opacities = saved[3],
+                   &features = saved[4];
+  const cpu::SplatInputs<S> in = splat_inputs<S>(means, quats, scales, opacities, features);
+  auto& sd = ctx->saved_data;
+  cpu::CameraParams cam;
+  std::memcpy(&cam, sd["camera"].toTensor().data_ptr<uint8_t>(), sizeof cam);
+  const auto* state =
+      reinterpret_cast<const cuda::ForwardState*>(sd["cuda_state"].toTensor().data_ptr<uint8_t>());
+  const at::Tensor final_T = sd["final_T"].toTensor(), last = sd["last"].toTensor();
+  const int64_t H = cam.height, W = cam.width, C = in.channels;
+  auto cotangent = [&](int i, at::IntArrayRef shape) {
+    const at::Tensor& g = grads[i];
+    return g.defined() ? g.to(means.scalar_type()).contiguous() : at::zeros(shape, means.options());
+  };
+  const at::Tensor g_features = cotangent(0, {H, W, C}), g_alpha = cotangent(1, {H, W, 1}),
+                   g_depth = cotangent(2, {H, W, 1}), g_normals = cotangent(3, {H, W, 3});
+  at::Tensor d_means = at::empty_like(means), d_quats = at::empty_like(quats),
+             d_scales = at::empty_like(scales), d_opacities = at::empty_like(opacities),
+             d_features = at::empty_like(features);
+  cuda::backward<S>(*state, in, cam, final_T.data_ptr<S>(), last.data_ptr<int32_t>(),
+                    {g_features.data_ptr<S>(), g_alpha.data_ptr<S>(), g_depth.data_ptr<S>(),
+                     g_normals.data_ptr<S>()},
+                    {d_means.data_ptr<S>(), d_quats.data_ptr<S>(), d_scales.data_ptr<S>(),
+                     d_opacities.data_ptr<S>(), d_features.data_ptr<S>()});
+  return {d_means, d_quats, d_scales, d_opacities, d_features, at::Tensor(), at::Tensor()};
+}
+#endif
+
 class RasterizeFunction : public torch::autograd::Function<RasterizeFunction> {
  public:
   // Outputs: features (H,W,C) Σ w c, alpha (H,W,1), depth sum (H,W,1) Σ w z, normals (H,W,3),
@@ -202,6 +273,13 @@ class RasterizeFunction : public torch::autograd::Function<RasterizeFunction> {
   static variable_list forward(AutogradContext* ctx, at::Tensor means, at::Tensor quats,
                                at::Tensor scales, at::Tensor opacities, at::Tensor features,
                                const cpu::CameraParams& cam, int64_t tile_size) {
+#ifdef DAMA_WITH_CUDA_KERNELS
+    if (means.is_cuda()) {  // the kernels' own 16-pixel tiles: the image does not depend on it
+      if (means.scalar_type() == at::kDouble)
+        return forward_cuda<double>(ctx, means, quats, scales, opacities, features, cam);
+      return forward_cuda<float>(ctx, means, quats, scales, opacities, features, cam);
+    }
+#endif
     if (means.scalar_type() == at::kDouble) {
       return forward_impl<double>(ctx, means, quats, scales, opacities, features, cam, tile_size);
     }
@@ -209,7 +287,14 @@ class RasterizeFunction : public torch::autograd::Function<RasterizeFunction> {
   }
 
   static variable_list backward(AutogradContext* ctx, variable_list grads) {
-    if (ctx->get_saved_variables()[0].scalar_type() == at::kDouble) {
+    const at::ScalarType dtype = ctx->get_saved_variables()[0].scalar_type();
+#ifdef DAMA_WITH_CUDA_KERNELS
+    if (ctx->saved_data.count("cuda_state")) {
+      if (dtype == at::kDouble) return backward_cuda<double>(ctx, grads);
+      return backward_cuda<float>(ctx, grads);
+    }
+#endif
+    if (dtype == at::kDouble) {
       return backward_impl<double>(ctx, grads);
     }
     return backward_impl<float>(ctx, grads);
@@ -217,9 +302,10 @@ class RasterizeFunction : public torch::autograd::Function<RasterizeFunction> {
 };
 
 void check_tensor(const at::Tensor& t, const std::string& field, int64_t rows, int64_t cols,
-                  at::ScalarType dtype) {
+                  at::ScalarType dtype, at::Device device) {
   require(t.defined(), field, "is undefined");
-  require(t.device().is_cpu(), field, "must be on the CPU");
+  require(t.device() == device, field,
+          "must be on the device of splats.means (" + device.str() + "), not " + t.device().str());
   require(t.scalar_type() == dtype, field,
           std::string("must have the dtype of splats.means (") + c10::toString(dtype) + ")");
   const bool ok = cols < 0 ? (t.dim() == 1 && t.size(0) == rows) ||
@@ -237,6 +323,14 @@ void check_tensor(const at::Tensor& t, const std::string& field, int64_t rows, i
 
 }  // namespace
 
+bool cuda_kernels_built() {
+#ifdef DAMA_WITH_CUDA_KERNELS
+  return true;
+#else
+  return false;
+#endif
+}
+
 int64_t validate_splats(const Splats& s, const RasterSettings& settings) {
   require(s.means.defined(), "splats.means", "is undefined");
   require(s.means.dim() == 2 && s.means.size(1) == 3, "splats.means",
@@ -246,19 +340,27 @@ int64_t validate_splats(const Splats& s, const RasterSettings& settings) {
           "must be float32 or float64");
   const int64_t n = s.means.size(0);
   require(n < INT_MAX, "splats.means", "too many splats");
-  check_tensor(s.means, "splats.means", n, 3, dtype);
-  check_tensor(s.quats, "splats.quats", n, 4, dtype);
-  check_tensor(s.scales, "splats.scales", n, 2, dtype);
-  check_tensor(s.opacities, "splats.opacities", n, -1, dtype);
-  check_tensor(s.features, "splats.features", n, 0, dtype);
+  const at::Device device = s.means.device();
+  require(device.is_cpu() || (device.is_cuda() && cuda_kernels_built()), "splats.means",
+          "is on " + device.str() + "; this build renders on the CPU" +
+              (cuda_kernels_built() ? " and CUDA devices" : " only (built without nvcc)"));
+  check_tensor(s.means, "splats.means", n, 3, dtype, device);
+  check_tensor(s.quats, "splats.quats", n, 4, dtype, device);
+  check_tensor(s.scales, "splats.scales", n, 2, dtype, device);
+  check_tensor(s.opacities, "splats.opacities", n, -1, dtype, device);
+  check_tensor(s.features, "splats.features", n, 0, dtype, device);
   const int64_t C = s.features.size(1);
   require(C >= 1, "splats.features", "needs at least one channel");
+#ifdef DAMA_WITH_CUDA_KERNELS
+  require(!device.is_cuda() || C <= cuda::kMaxChannels, "splats.features",
+          "has " + std::to_string(C) + " channels; the CUDA kernels take at most " +
+              std::to_string(cuda::kMaxChannels));
+#endif
   if (settings.background.defined()) {
     require(settings.background.dim() == 1 && settings.background.size(0) == C,
             "settings.background",
             "has shape " + c10::str(settings.background.sizes()) + ", expected (" +
                 std::to_string(C) + ")");
-    require(settings.background.device().is_cpu(), "settings.background", "must be on the CPU");
   }
   require(settings.near_plane > 0 && settings.far_plane > settings.near_plane,
           "settings.near_plane", "needs 0 < near_plane < far_plane");
@@ -273,9 +375,10 @@ at::Tensor antialiasing_factor(const at::Tensor& means, const at::Tensor& quats,
                                const at::Tensor& scales, const geometry::Camera& camera,
                                double near_plane, double variance) {
   const auto dtype = means.scalar_type();
+  // The double matrix (world_to_camera_tensor() is float32), on the splats' device.
   const auto w2c = at::tensor(at::ArrayRef<double>(camera.world_to_camera.data(), 16), at::kDouble)
                        .view({4, 4})
-                       .to(dtype);  // the double matrix: world_to_camera_tensor() is float32
+                       .to(means.device(), dtype);
   const auto R = w2c.slice(0, 0, 3).slice(1, 0, 3);
   const auto p = means.matmul(R.t()) + w2c.slice(0, 0, 3).select(1, 3);  // (N,3) camera frame
   // Tangent axes s_u t_u, s_v t_v in the camera frame: (N,3,2).
@@ -311,6 +414,7 @@ at::Tensor opacities_to_draw(const Splats& splats, const geometry::Camera& camer
 RasterStats raster_stats(const Splats& splats, const geometry::Camera& camera,
                          const RasterSettings& settings) {
   validate_splats(splats, settings);
+  require(splats.means.device().is_cpu(), "splats.means", "raster_stats counts on the CPU only");
   geometry::validate_camera(camera, camera.name.empty() ? "camera" : "camera " + camera.name);
   const cpu::CameraParams cam = camera_params(camera, settings);
   at::NoGradGuard no_grad;
@@ -344,7 +448,8 @@ RenderResult rasterize(const Splats& splats, const geometry::Camera& camera,
   r.alpha = out[1];
   r.features = out[0];
   if (settings.background.defined()) {
-    const at::Tensor bg = settings.background.to(splats.means.scalar_type()).view({1, 1, C});
+    const at::Tensor bg =
+        settings.background.to(splats.means.device(), splats.means.scalar_type()).view({1, 1, C});
     r.features = r.features + (1 - r.alpha) * bg;
   }
   r.depth = out[2] / at::where(r.alpha > 0, r.alpha, at::ones_like(r.alpha));

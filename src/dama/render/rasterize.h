@@ -13,8 +13,10 @@
 
 namespace dama::render {
 
-// All tensors on the CPU, one floating dtype: float32 (normal use) or float64 (the whole pipeline,
-// kernels included, then runs in double; used by finite-difference tests).
+// All tensors on one device, one floating dtype: float32 (normal use) or float64 (the whole
+// pipeline, kernels included, then runs in double; used by finite-difference tests). The device is
+// the CPU, or a CUDA device in a build with the CUDA kernels (cuda_kernels_built()), where
+// rasterize runs them (at most 32 feature channels there).
 struct Splats {
   at::Tensor means;      // (N,3) world
   at::Tensor quats;      // (N,4) (w,x,y,z); normalised inside (the VJP goes through it)
@@ -69,6 +71,10 @@ struct RasterStats {
 // Runs the forward pass without autograd and reports its statistics.
 RasterStats raster_stats(const Splats& splats, const geometry::Camera& camera,
                          const RasterSettings& settings = {});
+
+// Whether this build has the CUDA kernels (built where CMake found nvcc; docs/rasterizer.md).
+// Creating CUDA tensors also needs a CUDA libtorch.
+bool cuda_kernels_built();
 
 // Checks shapes, dtypes, devices and the background; throws dama::Error naming the offending
 // field ("splats.means", "settings.background", ...). Returns C.
