@@ -6,9 +6,11 @@
 
 #include <torch/torch.h>
 
+#include <array>
 #include <climits>
 #include <cmath>
 #include <cstring>
+#include <vector>
 
 #include "dama/core/error.h"
 #include "dama/geometry/rotation.h"
@@ -148,17 +150,62 @@ variable_list forward_impl(AutogradContext* ctx, const at::Tensor& means, const 
   return {st.features, st.alpha, st.depth_sum, st.normals, st.median};
 }
 
+// A backward pass's saved inputs, camera and output cotangents (contiguous, in the inputs' dtype
+// and device; zeros where undefined), as both devices' backward passes read them.
+template <typename S>
+struct BackwardInputs {
+  variable_list saved;  // means, quats, scales, opacities, features
+  cpu::SplatInputs<S> in;
+  cpu::CameraParams cam;
+  // features (H,W,C), alpha (H,W,1), depth sum (H,W,1), normals (H,W,3)
+  std::array<at::Tensor, 4> cotangents;
+  cpu::PixelCotangents<S> cot;
+};
+
+template <typename S>
+BackwardInputs<S> backward_inputs(AutogradContext* ctx, const variable_list& grads) {
+  BackwardInputs<S> b;
+  b.saved = ctx->get_saved_variables();
+  b.in = splat_inputs<S>(b.saved[0], b.saved[1], b.saved[2], b.saved[3], b.saved[4]);
+  std::memcpy(&b.cam, ctx->saved_data["camera"].toTensor().data_ptr<uint8_t>(), sizeof b.cam);
+  const int64_t H = b.cam.height, W = b.cam.width, C = b.in.channels;
+  const std::array<std::vector<int64_t>, 4> shapes = {{{H, W, C}, {H, W, 1}, {H, W, 1}, {H, W, 3}}};
+  const at::Tensor& like = b.saved[0];
+  for (int i = 0; i < 4; ++i) {
+    b.cotangents[i] = grads[i].defined() ? grads[i].to(like.scalar_type()).contiguous()
+                                         : at::zeros(shapes[i], like.options());
+  }
+  b.cot = {b.cotangents[0].template data_ptr<S>(), b.cotangents[1].template data_ptr<S>(),
+           b.cotangents[2].template data_ptr<S>(), b.cotangents[3].template data_ptr<S>()};
+  return b;
+}
+
+// Zero-filled gradients of the five inputs, and the kernels' view of them.
+template <typename S>
+struct InputGradients {
+  variable_list tensors;
+  cpu::SplatGradients<S> out;
+  variable_list returned() const {  // one per forward argument: the camera and tile size have none
+    return {tensors[0], tensors[1], tensors[2], tensors[3], tensors[4], at::Tensor(), at::Tensor()};
+  }
+};
+
+template <typename S>
+InputGradients<S> zero_gradients(const variable_list& saved) {
+  InputGradients<S> g;
+  for (int i = 0; i < 5; ++i) g.tensors.push_back(at::zeros_like(saved[i]));
+  g.out = {g.tensors[0].template data_ptr<S>(), g.tensors[1].template data_ptr<S>(),
+           g.tensors[2].template data_ptr<S>(), g.tensors[3].template data_ptr<S>(),
+           g.tensors[4].template data_ptr<S>()};
+  return g;
+}
+
 template <typename S>
 variable_list backward_impl(AutogradContext* ctx, const variable_list& grads) {
-  const variable_list saved = ctx->get_saved_variables();
-  const at::Tensor &means = saved[0], &quats = saved[1], &scales = saved[2], &opacities = saved[3],
-                   &features = saved[4];
-  const cpu::SplatInputs<S> in = splat_inputs<S>(means, quats, scales, opacities, features);
+  const BackwardInputs<S> b = backward_inputs<S>(ctx, grads);
   auto& sd = ctx->saved_data;
-  cpu::CameraParams cam;
-  std::memcpy(&cam, sd["camera"].toTensor().data_ptr<uint8_t>(), sizeof cam);
   const cpu::TileGrid grid =
-      cpu::make_tile_grid(cam.width, cam.height, static_cast<int>(sd["tile_size"].toInt()));
+      cpu::make_tile_grid(b.cam.width, b.cam.height, static_cast<int>(sd["tile_size"].toInt()));
   const at::Tensor projected = sd["projected"].toTensor();
   const at::Tensor order = sd["order"].toTensor();
   const at::Tensor entry_base = sd["entry_base"].toTensor();
@@ -170,34 +217,15 @@ variable_list backward_impl(AutogradContext* ctx, const variable_list& grads) {
   const int64_t visible_count = sd["visible_count"].toInt();
   const auto* proj = reinterpret_cast<const cpu::ProjectedSplat<S>*>(projected.data_ptr<uint8_t>());
 
-  auto cotangent = [&](int i, at::IntArrayRef shape) {
-    const at::Tensor& g = grads[i];
-    return g.defined() ? g.to(means.scalar_type()).contiguous() : at::zeros(shape, means.options());
-  };
-  const int64_t H = cam.height, W = cam.width, C = in.channels;
-  const at::Tensor g_features = cotangent(0, {H, W, C});
-  const at::Tensor g_alpha = cotangent(1, {H, W, 1});
-  const at::Tensor g_depth = cotangent(2, {H, W, 1});
-  const at::Tensor g_normals = cotangent(3, {H, W, 3});
-
   at::Tensor slots =
-      at::empty({tile_splats.numel() * cpu::Slot::size(in.channels)}, means.options());
-  cpu::PixelCotangents<S> cot{g_features.data_ptr<S>(), g_alpha.data_ptr<S>(),
-                              g_depth.data_ptr<S>(), g_normals.data_ptr<S>()};
-  cpu::backward_tiles(proj, in.features, in.channels, grid, tile_offset.data_ptr<int32_t>(),
+      at::empty({tile_splats.numel() * cpu::Slot::size(b.in.channels)}, b.saved[0].options());
+  cpu::backward_tiles(proj, b.in.features, b.in.channels, grid, tile_offset.data_ptr<int32_t>(),
                       tile_splats.data_ptr<int32_t>(), tile_entry.data_ptr<int32_t>(),
-                      final_T.data_ptr<S>(), last.data_ptr<int32_t>(), cot, slots.data_ptr<S>());
-
-  at::Tensor d_means = at::zeros_like(means);
-  at::Tensor d_quats = at::zeros_like(quats);
-  at::Tensor d_scales = at::zeros_like(scales);
-  at::Tensor d_opacities = at::zeros_like(opacities);
-  at::Tensor d_features = at::zeros_like(features);
-  cpu::SplatGradients<S> out{d_means.data_ptr<S>(), d_quats.data_ptr<S>(), d_scales.data_ptr<S>(),
-                             d_opacities.data_ptr<S>(), d_features.data_ptr<S>()};
-  cpu::backward_splats(in, cam, proj, order.data_ptr<int32_t>(), entry_base.data_ptr<int32_t>(),
-                       visible_count, slots.data_ptr<S>(), out);
-  return {d_means, d_quats, d_scales, d_opacities, d_features, at::Tensor(), at::Tensor()};
+                      final_T.data_ptr<S>(), last.data_ptr<int32_t>(), b.cot, slots.data_ptr<S>());
+  const InputGradients<S> g = zero_gradients<S>(b.saved);
+  cpu::backward_splats(b.in, b.cam, proj, order.data_ptr<int32_t>(), entry_base.data_ptr<int32_t>(),
+                       visible_count, slots.data_ptr<S>(), g.out);
+  return g.returned();
 }
 
 #ifdef DAMA_WITH_CUDA_KERNELS
@@ -237,32 +265,15 @@ variable_list forward_cuda(AutogradContext* ctx, const at::Tensor& means, const 
 
 template <typename S>
 variable_list backward_cuda(AutogradContext* ctx, const variable_list& grads) {
-  const variable_list saved = ctx->get_saved_variables();
-  const at::Tensor &means = saved[0], &quats = saved[1], &scales = saved[2], &opacities = saved[3],
-                   &features = saved[4];
-  const cpu::SplatInputs<S> in = splat_inputs<S>(means, quats, scales, opacities, features);
+  const BackwardInputs<S> b = backward_inputs<S>(ctx, grads);
   auto& sd = ctx->saved_data;
-  cpu::CameraParams cam;
-  std::memcpy(&cam, sd["camera"].toTensor().data_ptr<uint8_t>(), sizeof cam);
   const auto* state =
       reinterpret_cast<const cuda::ForwardState*>(sd["cuda_state"].toTensor().data_ptr<uint8_t>());
   const at::Tensor final_T = sd["final_T"].toTensor(), last = sd["last"].toTensor();
-  const int64_t H = cam.height, W = cam.width, C = in.channels;
-  auto cotangent = [&](int i, at::IntArrayRef shape) {
-    const at::Tensor& g = grads[i];
-    return g.defined() ? g.to(means.scalar_type()).contiguous() : at::zeros(shape, means.options());
-  };
-  const at::Tensor g_features = cotangent(0, {H, W, C}), g_alpha = cotangent(1, {H, W, 1}),
-                   g_depth = cotangent(2, {H, W, 1}), g_normals = cotangent(3, {H, W, 3});
-  at::Tensor d_means = at::empty_like(means), d_quats = at::empty_like(quats),
-             d_scales = at::empty_like(scales), d_opacities = at::empty_like(opacities),
-             d_features = at::empty_like(features);
-  cuda::backward<S>(*state, in, cam, final_T.data_ptr<S>(), last.data_ptr<int32_t>(),
-                    {g_features.data_ptr<S>(), g_alpha.data_ptr<S>(), g_depth.data_ptr<S>(),
-                     g_normals.data_ptr<S>()},
-                    {d_means.data_ptr<S>(), d_quats.data_ptr<S>(), d_scales.data_ptr<S>(),
-                     d_opacities.data_ptr<S>(), d_features.data_ptr<S>()});
-  return {d_means, d_quats, d_scales, d_opacities, d_features, at::Tensor(), at::Tensor()};
+  const InputGradients<S> g = zero_gradients<S>(b.saved);
+  cuda::backward<S>(*state, b.in, b.cam, final_T.data_ptr<S>(), last.data_ptr<int32_t>(), b.cot,
+                    g.out);
+  return g.returned();
 }
 #endif
 
