@@ -94,6 +94,38 @@ at::Tensor coverage_points(const at::Tensor& vertices, const at::Tensor& faces) 
   return at::cat({vertices, 0.5 * (a + b), 0.5 * (b + c), 0.5 * (c + a), (a + b + c) / 3.0});
 }
 
+// Coverage point k as Σ weights · vertices[corners]: corners (V + 4F, 3) int64 and weights
+// (V + 4F, 3) float32, in coverage_points' order.
+struct CoverageTable {
+  at::Tensor corners, weights;
+};
+
+CoverageTable coverage_table(std::int64_t num_vertices, const at::Tensor& faces) {
+  const auto f0 = faces.select(1, 0), f1 = faces.select(1, 1), f2 = faces.select(1, 2);
+  const auto vertex_ids = at::arange(num_vertices, at::kLong);
+  CoverageTable t;
+  t.corners =
+      at::cat({at::stack({vertex_ids, vertex_ids, vertex_ids}, 1), at::stack({f0, f1, f1}, 1),
+               at::stack({f1, f2, f2}, 1), at::stack({f2, f0, f0}, 1), faces});
+  const std::int64_t nf = faces.size(0);
+  auto rows = [](float a, float b, float c, std::int64_t n) {
+    return at::tensor(std::vector<float>{a, b, c}).view({1, 3}).expand({n, 3});
+  };
+  t.weights =
+      at::cat({rows(1, 0, 0, num_vertices), rows(0.5f, 0.5f, 0, nf), rows(0.5f, 0.5f, 0, nf),
+               rows(0.5f, 0.5f, 0, nf), rows(1 / 3.f, 1 / 3.f, 1 / 3.f, nf)})
+          .contiguous();
+  return t;
+}
+
+// The coverage points `ids` (S) of `vertices` (V,3), differentiable: (S,3).
+at::Tensor coverage_points_at(const CoverageTable& t, const at::Tensor& vertices,
+                              const at::Tensor& ids) {
+  const auto corners = t.corners.index_select(0, ids).view({-1});
+  const auto w = t.weights.index_select(0, ids).unsqueeze(2);  // (S,3,1)
+  return (vertices.index_select(0, corners).view({-1, 3, 3}) * w).sum(1);
+}
+
 // Median projected distance (px) between a vertex and its face's edge midpoint in view `v`.
 double median_spacing_px(const MaskView& v, const at::Tensor& vertices, const at::Tensor& faces) {
   const auto xy = project(v, vertices);
@@ -151,7 +183,11 @@ class BodyObjective {
  public:
   BodyObjective(std::vector<MaskView> views, const body::BodyModel& model,
                 const body::BodyParams& given, const Stage1Config& cfg)
-      : views_(std::move(views)), model_(model), given_(given), cfg_(cfg) {}
+      : views_(std::move(views)),
+        model_(model),
+        given_(given),
+        cfg_(cfg),
+        coverage_(coverage_table(model.num_vertices(), model.faces())) {}
 
   std::size_t num_views() const { return views_.size(); }
   std::int64_t num_betas() const {
@@ -168,11 +204,18 @@ class BodyObjective {
       const auto xy = project(view, v);
       silhouette = silhouette + view.unit * outside_distance_at(view, xy).mean();
       if (view.skin_pixels.size(0) == 0) continue;
-      const auto cover = project(view, coverage_points(v, model_.faces()));
-      const auto flat = at::cat({cover.detach(), at::zeros({cover.size(0), 1})}, 1);
+      // The nearest coverage point of each skin pixel is found without autograd; only those
+      // points are rebuilt with it (the gradient is the same, the graph 2000 points small).
+      at::Tensor flat;
+      {
+        at::NoGradGuard no_grad;
+        const auto cover = project(view, coverage_points(v.detach(), model_.faces()));
+        flat = at::cat({cover, at::zeros({cover.size(0), 1})}, 1);
+      }
       const auto queries = at::cat({view.skin_pixels, at::zeros({view.skin_pixels.size(0), 1})}, 1);
       const auto nearest = geometry::PointIndex(flat).nearest(queries);
-      const auto gap = (cover.index_select(0, nearest) - view.skin_pixels).norm(2, 1);
+      const auto gap =
+          (project(view, coverage_points_at(coverage_, v, nearest)) - view.skin_pixels).norm(2, 1);
       skin = skin + view.unit * (gap - view.skin_tolerance).clamp_min(0).mean();
     }
     const double n = static_cast<double>(std::max<std::size_t>(1, used));
@@ -191,6 +234,7 @@ class BodyObjective {
   const body::BodyModel& model_;
   const body::BodyParams& given_;
   const Stage1Config& cfg_;
+  CoverageTable coverage_;
 };
 
 BodyDeltas scaled(const BodyDeltas& d, double s) {
