@@ -23,19 +23,19 @@ struct Stage1Config {  // label lifting
   // Refinement of the given body fit before lifting (body_refinement.h). Distances are in pixels
   // of a 256-pixel image side, whatever the training resolution.
   bool refine_body = true;
-  int body_iterations = 200;
+  int body_iterations = 400;
   double body_lambda_silhouette = 1.0;  // mean distance of the vertices outside the silhouettes
   double body_lambda_skin = 1.0;        // mean distance of skin pixels beyond the body's projection
-  double body_lambda_pose = 0.02;  // Σ_j ρ(‖Δθ_j‖), ρ(x) = x² / (x² + σ²): Geman–McClure
+  double body_lambda_pose = 0.005;  // Σ_j ρ(‖Δθ_j‖), ρ(x) = x² / (x² + σ²): Geman–McClure
   double body_pose_sigma_deg = 8.0;
   double body_lambda_translation = 0.02;  // ‖Δt‖² / σ_t²
   double body_translation_sigma = 0.05;   // m
   double body_lambda_shape = 0.05;        // ‖Δβ‖²
-  double body_lr_pose = 0.01;             // rad
+  double body_lr_pose = 0.005;            // rad
   double body_lr_translation = 0.003;     // m
   double body_lr_shape = 0.01;
   int body_skin_pixels = 2000;       // skin pixels per view (an even subsample of them)
-  int body_views_per_iteration = 8;  // interleaved subsets of the training views
+  int body_views_per_iteration = 4;  // interleaved subsets of the training views
 };
 
 struct Stage2Config {  // topology-aware label refinement
