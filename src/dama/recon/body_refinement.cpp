@@ -205,7 +205,7 @@ class BodyObjective {
       silhouette = silhouette + view.unit * outside_distance_at(view, xy).mean();
       if (view.skin_pixels.size(0) == 0) continue;
       // The nearest coverage point of each skin pixel is found without autograd; only those
-      // points are rebuilt with it (the gradient is the same, the graph 2000 points small).
+      // points are rebuilt with it (the same gradient, through a graph of one point per pixel).
       at::Tensor flat;
       {
         at::NoGradGuard no_grad;
