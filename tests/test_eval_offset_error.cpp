@@ -133,8 +133,8 @@ TEST(ChamferMeans, SkinCountsWhereTheLayersOverItLetHalfTheLightThrough) {
       {"skin", kSkin, model::init_on_faces(torch::arange(8, torch::kLong), s, half_extents, one)});
   // Faces 0-2: one opaque shirt Gaussian each; face 3: two at α 0.3 (½ < 0.7² = 0.49: covered);
   // face 4: one at α 0.3 (0.7 of the light through: the skin is shown); faces 5-7: none.
-  auto shirt = model::init_on_faces(torch::tensor({0, 1, 2, 3, 3, 4}, torch::kLong), s,
-                                    half_extents, one);
+  auto shirt =
+      model::init_on_faces(torch::tensor({0, 1, 2, 3, 3, 4}, torch::kLong), s, half_extents, one);
   const float logit_03 = std::log(0.3f / 0.7f);
   shirt.opacity_logit.slice(0, 3).fill_(logit_03);
   a.layers.push_back({"upper", kUpper, shirt});
