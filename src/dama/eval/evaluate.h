@@ -54,8 +54,6 @@ struct EvalResult {
   std::optional<BodyError> body_given, body_refined;
 };
 
-// Renders the avatar in its own body pose from every test view of the dataset at the data's
-// resolution, composited on white, and compares.
 // The means of each layer's Gaussians that the Chamfer distance compares with the true layers:
 // (N_i,3) per layer, in the avatar's order. A skin layer's Gaussians on faces that another layer
 // covers are the hidden body under the garments (the authors' "body Gaussians", excluded from
@@ -65,6 +63,8 @@ struct EvalResult {
 std::vector<at::Tensor> chamfer_means(const avatar::LayeredAvatar& avatar,
                                       const model::AnchorSurface& surface);
 
+// Renders the avatar in its own body pose from every test view of the dataset at the data's
+// resolution, composited on white, and compares.
 EvalResult evaluate(const avatar::LayeredAvatar& avatar, const std::filesystem::path& data,
                     const EvalOptions& options = {});
 
