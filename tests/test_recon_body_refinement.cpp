@@ -5,6 +5,7 @@
 #include <torch/torch.h>
 
 #include <cmath>
+#include <iostream>
 #include <map>
 
 #include "dama/avatar/layered_avatar.h"
@@ -112,6 +113,30 @@ TEST(BodyRefinement, RecoversASwungArmAndATranslation) {
   EXPECT_LT(r.silhouette_refined_px, r.silhouette_given_px);
   EXPECT_LT(r.loss_refined, r.loss_given);
   EXPECT_LE(r.self_intersections_refined, r.self_intersections_given);
+}
+
+// The garment term alone, at the true body and at the body with one thigh swung sideways inside
+// its trouser leg (where no skin pixel sees it): lowest in the middle, so it pulls a leg towards
+// the middle of its trouser leg.
+TEST(BodyRefinement, GarmentTermIsLowestWithTheLegInTheMiddleOfItsTrousers) {
+  Subject& s = subject();
+  recon::Stage1Config cfg;
+  cfg.body_iterations = 0;
+  cfg.body_lambda_silhouette = 0;
+  cfg.body_lambda_skin = 0;
+  ASSERT_GT(cfg.body_lambda_garment, 0);  // on by default
+  auto garment_term = [&](double degrees) {
+    const body::BodyParams p =
+        rotated_joint(s.truth, body::kLeftHip, at::tensor({0.f, 0.f, 1.f}), degrees * kDeg);
+    return recon::refine_body(s.data.train, s.rig->coarse, p, cfg).loss_given;
+  };
+  const double middle = garment_term(0);
+  for (double degrees : {-4.0, -2.0, 2.0, 4.0}) {
+    const double swung = garment_term(degrees);
+    std::cout << "garment term, thigh swung " << degrees << "°: " << swung << " (0°: " << middle
+              << ")\n";
+    EXPECT_GT(swung, middle) << degrees << "°";
+  }
 }
 
 TEST(BodyRefinement, LeavesAnUnobservedJointWhereItWas) {

@@ -56,6 +56,7 @@ struct MaskView {
   double unit = 1;            // pixels → pixels of a 256-pixel side
   at::Tensor outside;         // (H,W) float32 distance to the foreground, px
   at::Tensor skin_pixels;     // (S,2) float32 (x, y) pixel centres labelled skin, index coords
+  at::Tensor garment_pixels;  // (G,2) float32 likewise, pixels labelled upper or lower
   double skin_tolerance = 0;  // px: a skin pixel this close to a coverage point is covered
 };
 
@@ -134,9 +135,9 @@ double median_spacing_px(const MaskView& v, const at::Tensor& vertices, const at
   return 0.5 * (a - b).norm(2, 1).median().item<double>();
 }
 
-// Every `step`-th pixel labelled skin, as index coordinates (S,2).
-at::Tensor skin_pixel_centres(const at::Tensor& mask, int max_pixels) {
-  const auto ij = (mask == kSkin).nonzero();  // (S,2) rows, cols
+// Every `step`-th pixel of `selected` (H,W) bool, as index coordinates (S,2).
+at::Tensor pixel_centres(const at::Tensor& selected, int max_pixels) {
+  const auto ij = selected.nonzero();  // (S,2) rows, cols
   const std::int64_t s = ij.size(0);
   const std::int64_t step =
       std::max<std::int64_t>(1, (s + max_pixels - 1) / std::max(1, max_pixels));
@@ -168,7 +169,11 @@ std::vector<MaskView> mask_views(const std::vector<View>& views, const body::Bod
     m.unit = kReferenceSide / std::max(m.width, m.height);
     // Zero up to half a pixel beyond the last foreground centre: the silhouette's own edge.
     m.outside = (distance_to_foreground(fg) - 0.5).clamp_min(0);
-    m.skin_pixels = skin_pixel_centres(view.mask, cfg.body_skin_pixels);
+    m.skin_pixels = pixel_centres(view.mask == kSkin, cfg.body_skin_pixels);
+    // Not shoes (a sole and a toe box), jackets (a flared hem) or hair: they are not centred on
+    // the body and pulled an exact fit off its truth.
+    const auto garment = (view.mask == kUpper) | (view.mask == kLower);
+    m.garment_pixels = pixel_centres(garment, cfg.body_skin_pixels);
     m.skin_tolerance = std::max(0.5, 0.75 * median_spacing_px(m, vertices, model.faces()));
     out.push_back(std::move(m));
   }
@@ -199,37 +204,62 @@ class BodyObjective {
     const auto v = offset_body_vertices(model_, given_, d);
     at::Tensor silhouette = at::zeros({}), skin = at::zeros({});
     std::size_t used = 0;
+    const bool garments = cfg_.body_lambda_garment > 0;
+    at::Tensor garment = at::zeros({});
+    // The garment term moves pose and placement only: through the shape it would fatten the body
+    // into its clothes.
+    const auto posed_only =
+        garments ? offset_body_vertices(
+                       model_, given_,
+                       {d.rotations, d.translation, d.betas.defined() ? d.betas.detach() : d.betas})
+                 : at::Tensor();
     for (std::size_t i = first; i < views_.size(); i += stride, ++used) {
       const MaskView& view = views_[i];
       const auto xy = project(view, v);
       silhouette = silhouette + view.unit * outside_distance_at(view, xy).mean();
-      if (view.skin_pixels.size(0) == 0) continue;
-      // The nearest coverage point of each skin pixel is found without autograd; only those
-      // points are rebuilt with it (the same gradient, through a graph of one point per pixel).
-      at::Tensor flat;
-      {
-        at::NoGradGuard no_grad;
-        const auto cover = project(view, coverage_points(v.detach(), model_.faces()));
-        flat = at::cat({cover, at::zeros({cover.size(0), 1})}, 1);
+      const bool garment_view = garments && view.garment_pixels.size(0) > 0;
+      if (view.skin_pixels.size(0) == 0 && !garment_view) continue;
+      const geometry::PointIndex cover = projected_coverage(view, v);
+      if (view.skin_pixels.size(0) > 0)
+        skin = skin + uncovered_px(view, v, cover, view.skin_pixels).mean();
+      if (garment_view) {
+        const double sigma = cfg_.body_garment_sigma_px;
+        const auto x2 = uncovered_px(view, posed_only, cover, view.garment_pixels).pow(2);
+        garment = garment + (sigma * x2 / (x2 + sigma * sigma)).mean();
       }
-      const auto queries = at::cat({view.skin_pixels, at::zeros({view.skin_pixels.size(0), 1})}, 1);
-      const auto nearest = geometry::PointIndex(flat).nearest(queries);
-      const auto gap =
-          (project(view, coverage_points_at(coverage_, v, nearest)) - view.skin_pixels).norm(2, 1);
-      skin = skin + view.unit * (gap - view.skin_tolerance).clamp_min(0).mean();
     }
     const double n = static_cast<double>(std::max<std::size_t>(1, used));
     silhouette = silhouette / n;
     skin = skin / n;
+    garment = garment / n;
     const BodyPrior prior{cfg_.body_lambda_pose, cfg_.body_pose_sigma_deg,
                           cfg_.body_lambda_translation, cfg_.body_translation_sigma,
                           cfg_.body_lambda_shape};
     return {cfg_.body_lambda_silhouette * silhouette + cfg_.body_lambda_skin * skin +
-                body_prior(d, prior),
+                cfg_.body_lambda_garment * garment + body_prior(d, prior),
             silhouette, skin};
   }
 
  private:
+  // A search index over the coverage points of `vertices` projected into `view` (z = 0).
+  geometry::PointIndex projected_coverage(const MaskView& view, const at::Tensor& vertices) const {
+    at::NoGradGuard no_grad;
+    const auto xy = project(view, coverage_points(vertices.detach(), model_.faces()));
+    return geometry::PointIndex(at::cat({xy, at::zeros({xy.size(0), 1})}, 1));
+  }
+
+  // Distance (px of a 256-pixel side) from each of `pixels` (P,2) beyond the nearest projected
+  // coverage point, less the view's tolerance: (P). The nearest point is found without autograd
+  // in `cover`; only those points are rebuilt with it (the same gradient, a smaller graph).
+  at::Tensor uncovered_px(const MaskView& view, const at::Tensor& vertices,
+                          const geometry::PointIndex& cover, const at::Tensor& pixels) const {
+    const auto queries = at::cat({pixels, at::zeros({pixels.size(0), 1})}, 1);
+    const auto nearest = cover.nearest(queries);
+    const auto gap =
+        (project(view, coverage_points_at(coverage_, vertices, nearest)) - pixels).norm(2, 1);
+    return view.unit * (gap - view.skin_tolerance).clamp_min(0);
+  }
+
   std::vector<MaskView> views_;
   const body::BodyModel& model_;
   const body::BodyParams& given_;

@@ -9,12 +9,14 @@
 //   - skin coverage: every pixel labelled skin is covered by the projected body (skin is the
 //     body's own surface).
 // Neither needs visibility, and neither pulls the body out into a loose garment, which a label or
-// alpha render against the masks would. The global orientation, translation, the 21 body joints
-// and the betas move under these two terms and a prior towards the given fit: a robust
-// (Geman–McClure) penalty per joint, so that one badly wrong joint can still move while an
-// unobserved one stays where it was, and quadratic penalties on translation and shape. The body
-// models carry no joint limits; a refined body that self-intersects more than the given one is
-// pulled back towards it.
+// alpha render against the masks would. A third, robust term pulls pose and placement (not shape)
+// so that the pixels of shirts and trousers lie over the projected body: a limb moves towards the
+// middle of its sleeve or trouser leg, which the first two leave anywhere inside it. The global
+// orientation, translation, the 21 body joints and the betas move under these terms and a prior
+// towards the given fit: a robust (Geman–McClure) penalty per joint, so that one badly wrong joint
+// can still move while an unobserved one stays where it was, and quadratic penalties on translation
+// and shape. The body models carry no joint limits; a refined body that self-intersects more than
+// the given one is pulled back towards it.
 #include <ATen/core/Tensor.h>
 
 #include <cstdint>

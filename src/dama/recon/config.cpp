@@ -12,7 +12,8 @@ NLOHMANN_DEFINE_TYPE_NON_INTRUSIVE_WITH_DEFAULT(
     lambda_label, neighbours, lr_position, lr_logits, lr_scale, lr_rotation, refine_body,
     body_iterations, body_lambda_silhouette, body_lambda_skin, body_lambda_pose,
     body_pose_sigma_deg, body_lambda_translation, body_translation_sigma, body_lambda_shape,
-    body_lr_pose, body_lr_translation, body_lr_shape, body_skin_pixels, body_views_per_iteration)
+    body_lr_pose, body_lr_translation, body_lr_shape, body_lambda_garment, body_garment_sigma_px,
+    body_skin_pixels, body_views_per_iteration)
 NLOHMANN_DEFINE_TYPE_NON_INTRUSIVE_WITH_DEFAULT(Stage2Config, enabled, area_threshold)
 NLOHMANN_DEFINE_TYPE_NON_INTRUSIVE_WITH_DEFAULT(
     Stage3Config, iterations_per_layer, joint_iterations, copies_garment, copies_skin, lambda_color,
@@ -141,6 +142,7 @@ void validate_config(const ReconConfig& c, const std::string& source) {
   check(c.stage1.body_skin_pixels >= 1, "stage1.body_skin_pixels", "must be ≥ 1");
   check(c.stage1.body_pose_sigma_deg > 0 && c.stage1.body_translation_sigma > 0,
         "stage1.body_pose_sigma_deg/body_translation_sigma", "must be > 0");
+  check(c.stage1.body_garment_sigma_px > 0, "stage1.body_garment_sigma_px", "must be > 0");
   check(c.stage3.copies_garment >= 1, "stage3.copies_garment", "must be ≥ 1");
   check(c.stage3.copies_skin >= 1, "stage3.copies_skin", "must be ≥ 1");
   check(c.stage3.thin_scale > 0, "stage3.thin_scale", "must be > 0");

@@ -34,7 +34,11 @@ struct Stage1Config {  // label lifting
   double body_lr_pose = 0.005;            // rad
   double body_lr_translation = 0.003;     // m
   double body_lr_shape = 0.01;
-  int body_skin_pixels = 2000;       // skin pixels per view (an even subsample of them)
+  // ρ(distance of garment pixels beyond the body's projection), ρ(x) = σ x² / (x² + σ²): a limb
+  // is pulled towards the middle of its sleeve or trouser leg, a loose hem hardly pulls.
+  double body_lambda_garment = 0.5;
+  double body_garment_sigma_px = 2.0;
+  int body_skin_pixels = 2000;       // skin (and garment) pixels per view (an even subsample)
   int body_views_per_iteration = 4;  // interleaved subsets of the training views
 };
 
