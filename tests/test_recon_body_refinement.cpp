@@ -1,6 +1,7 @@
 // The body-fit refinement on a synthetic subject with a known answer: the masks are rendered
 // from the true body, the fit handed to it is the truth with one arm swung by 10° and the whole
-// body moved by 3 cm; and a hand hidden in a garment stays where the fit put it.
+// body moved by 3 cm; a hand hidden in a garment stays where the fit put it; and the garment term
+// is lowest with a leg in the middle of its trousers.
 #include <gtest/gtest.h>
 #include <torch/torch.h>
 
