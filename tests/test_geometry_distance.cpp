@@ -137,3 +137,52 @@ TEST(PointIndex, MatchesBruteForce) {
   const PointIndex small(pts.narrow(0, 0, 3));
   EXPECT_EQ(small.knn(q, 10).first.size(1), 3);
 }
+
+namespace {
+
+// The nearest of `points` (N,2) to each query (Q,2) by exhaustive search, lowest index on ties
+// and −1 without a finite point: (Q) int64.
+at::Tensor brute_force_nearest(const at::Tensor& points, const at::Tensor& queries) {
+  const at::Tensor pd = points.to(at::kDouble), qd = queries.to(at::kDouble);
+  const auto p = pd.accessor<double, 2>(), q = qd.accessor<double, 2>();
+  at::Tensor out = at::full({qd.size(0)}, -1, at::kLong);
+  auto o = out.accessor<int64_t, 1>();
+  for (int64_t i = 0; i < qd.size(0); ++i) {
+    double best = INFINITY;
+    for (int64_t j = 0; j < pd.size(0); ++j) {
+      const double dx = p[j][0] - q[i][0], dy = p[j][1] - q[i][1];
+      if (dx * dx + dy * dy < best) best = dx * dx + dy * dy, o[i] = j;
+    }
+  }
+  return out;
+}
+
+}  // namespace
+
+TEST(PlaneIndex, MatchesBruteForceInsideAroundAndFarFromThePoints) {
+  at::manual_seed(12);
+  // Sparse points, a dense cluster, duplicated points (equally near: the lower index wins) and
+  // one non-finite point that is never returned; queries inside, around and far outside.
+  at::Tensor pts = at::cat({at::rand({300, 2}) * 100, at::rand({400, 2}) * 5 + 20});
+  pts = at::cat({pts, pts.narrow(0, 0, 50), at::tensor({NAN, 1.f}).view({1, 2})});
+  const at::Tensor q = at::cat({at::rand({300, 2}) * 100, at::rand({200, 2}) * 600 - 250,
+                                at::tensor({5e3f, -1e3f, NAN, 0.f}).view({2, 2})});
+  const PlaneIndex index(pts);
+  EXPECT_EQ(index.size(), pts.size(0));
+  const at::Tensor got = index.nearest(q);
+  const at::Tensor want = brute_force_nearest(pts.narrow(0, 0, pts.size(0) - 1), q);
+  want[q.size(0) - 1] = -1;  // the non-finite query
+  EXPECT_TRUE(at::equal(got, want));
+  EXPECT_LT(got.narrow(0, 0, 300).max().item<int64_t>(), 700);  // a duplicate's lower index
+}
+
+TEST(PlaneIndex, HandlesPointsOnALineOnePointAndNone) {
+  const at::Tensor line = at::stack({at::linspace(0, 99, 100), at::zeros({100})}, 1);
+  const at::Tensor q = at::tensor({10.2f, 3.f, -5.f, -1.f, 150.f, 40.f}).view({3, 2});
+  EXPECT_TRUE(at::equal(PlaneIndex(line).nearest(q), brute_force_nearest(line, q)));
+  // One far outlier makes the buckets as large as the whole line.
+  const at::Tensor outlier = at::cat({line, at::tensor({1e5f, -3e4f}).view({1, 2})});
+  EXPECT_TRUE(at::equal(PlaneIndex(outlier).nearest(q), brute_force_nearest(outlier, q)));
+  EXPECT_TRUE(at::equal(PlaneIndex(line.narrow(0, 7, 1)).nearest(q), at::zeros({3}, at::kLong)));
+  EXPECT_TRUE(at::equal(PlaneIndex(at::zeros({0, 2})).nearest(q), at::full({3}, -1, at::kLong)));
+}

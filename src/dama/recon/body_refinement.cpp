@@ -5,6 +5,8 @@
 #include <algorithm>
 #include <cmath>
 #include <limits>
+#include <tuple>
+#include <utility>
 
 #include "dama/body/skeleton.h"
 #include "dama/core/labels.h"
@@ -45,6 +47,39 @@ void distance_transform_1d(const std::vector<double>& f, std::vector<double>& d)
     while (z[k + 1] < q) ++k;
     d[q] = double(q - v[k]) * (q - v[k]) + f[v[k]];
   }
+}
+
+// The body model's inputs for `base` moved by `d`: pose (55,3), shape (S), translation (3).
+struct OffsetInputs {
+  at::Tensor pose, shape, transl;
+};
+
+OffsetInputs offset_inputs(const body::BodyModel& model, const body::BodyParams& base,
+                           const BodyDeltas& d) {
+  const auto full = model.full_pose(base);  // (55,3)
+  OffsetInputs in;
+  in.pose =
+      at::cat({full.slice(0, 0, kRefinedJoints) + d.rotations, full.slice(0, kRefinedJoints)});
+  in.shape = model.shape_vector(base);  // (S)
+  if (d.betas.defined() && d.betas.numel() > 0)
+    in.shape = at::cat(
+        {in.shape.slice(0, 0, d.betas.numel()) + d.betas, in.shape.slice(0, d.betas.numel())});
+  in.transl = base.transl.to(at::kFloat).reshape({3}) + d.translation;
+  return in;
+}
+
+// The vertices of `base` moved by `d` (V,3), and the same vertices moving with pose and
+// translation only, the shape offsets detached (V,3): one batch of two through the body model.
+std::pair<at::Tensor, at::Tensor> offset_and_shape_fixed_vertices(const body::BodyModel& model,
+                                                                  const body::BodyParams& base,
+                                                                  const BodyDeltas& d) {
+  const OffsetInputs in = offset_inputs(model, base, d);
+  const auto v =
+      model
+          .forward(at::stack({in.pose, in.pose}), at::stack({in.shape, in.shape.detach()}),
+                   at::stack({in.transl, in.transl}))
+          .vertices;
+  return {v[0], v[1]};
 }
 
 // One training view as the refinement sees it.
@@ -201,25 +236,23 @@ class BodyObjective {
 
   // Over every `stride`-th view starting at `first` (all views by default).
   Objective operator()(const BodyDeltas& d, std::size_t first = 0, std::size_t stride = 1) const {
-    const auto v = offset_body_vertices(model_, given_, d);
-    at::Tensor silhouette = at::zeros({}), skin = at::zeros({});
-    std::size_t used = 0;
     const bool garments = cfg_.body_lambda_garment > 0;
-    at::Tensor garment = at::zeros({});
     // The garment term moves pose and placement only: through the shape it would fatten the body
     // into its clothes.
-    const auto posed_only =
-        garments ? offset_body_vertices(
-                       model_, given_,
-                       {d.rotations, d.translation, d.betas.defined() ? d.betas.detach() : d.betas})
-                 : at::Tensor();
+    at::Tensor v, posed_only;
+    if (garments)
+      std::tie(v, posed_only) = offset_and_shape_fixed_vertices(model_, given_, d);
+    else
+      v = offset_body_vertices(model_, given_, d);
+    at::Tensor silhouette = at::zeros({}), skin = at::zeros({}), garment = at::zeros({});
+    std::size_t used = 0;
     for (std::size_t i = first; i < views_.size(); i += stride, ++used) {
       const MaskView& view = views_[i];
       const auto xy = project(view, v);
       silhouette = silhouette + view.unit * outside_distance_at(view, xy).mean();
       const bool garment_view = garments && view.garment_pixels.size(0) > 0;
       if (view.skin_pixels.size(0) == 0 && !garment_view) continue;
-      const geometry::PointIndex cover = projected_coverage(view, v);
+      const geometry::PlaneIndex cover = projected_coverage(view, v);
       if (view.skin_pixels.size(0) > 0)
         skin = skin + uncovered_px(view, v, cover, view.skin_pixels).mean();
       if (garment_view) {
@@ -241,20 +274,18 @@ class BodyObjective {
   }
 
  private:
-  // A search index over the coverage points of `vertices` projected into `view` (z = 0).
-  geometry::PointIndex projected_coverage(const MaskView& view, const at::Tensor& vertices) const {
+  // A search index over the coverage points of `vertices` projected into `view`.
+  geometry::PlaneIndex projected_coverage(const MaskView& view, const at::Tensor& vertices) const {
     at::NoGradGuard no_grad;
-    const auto xy = project(view, coverage_points(vertices.detach(), model_.faces()));
-    return geometry::PointIndex(at::cat({xy, at::zeros({xy.size(0), 1})}, 1));
+    return geometry::PlaneIndex(project(view, coverage_points(vertices.detach(), model_.faces())));
   }
 
   // Distance (px of a 256-pixel side) from each of `pixels` (P,2) beyond the nearest projected
   // coverage point, less the view's tolerance: (P). The nearest point is found without autograd
   // in `cover`; only those points are rebuilt with it (the same gradient, a smaller graph).
   at::Tensor uncovered_px(const MaskView& view, const at::Tensor& vertices,
-                          const geometry::PointIndex& cover, const at::Tensor& pixels) const {
-    const auto queries = at::cat({pixels, at::zeros({pixels.size(0), 1})}, 1);
-    const auto nearest = cover.nearest(queries);
+                          const geometry::PlaneIndex& cover, const at::Tensor& pixels) const {
+    const auto nearest = cover.nearest(pixels);
     const auto gap =
         (project(view, coverage_points_at(coverage_, vertices, nearest)) - pixels).norm(2, 1);
     return view.unit * (gap - view.skin_tolerance).clamp_min(0);
@@ -279,15 +310,9 @@ std::int64_t self_intersections(const body::BodyModel& model, const body::BodyPa
 
 at::Tensor offset_body_vertices(const body::BodyModel& model, const body::BodyParams& base,
                                 const BodyDeltas& d) {
-  const auto full = model.full_pose(base);  // (55,3)
-  const auto pose =
-      at::cat({full.slice(0, 0, kRefinedJoints) + d.rotations, full.slice(0, kRefinedJoints)});
-  auto shape = model.shape_vector(base);  // (S)
-  if (d.betas.defined() && d.betas.numel() > 0)
-    shape =
-        at::cat({shape.slice(0, 0, d.betas.numel()) + d.betas, shape.slice(0, d.betas.numel())});
-  const auto transl = base.transl.to(at::kFloat).reshape({3}) + d.translation;
-  return model.forward(pose.unsqueeze(0), shape.unsqueeze(0), transl.view({1, 3})).vertices[0];
+  const OffsetInputs in = offset_inputs(model, base, d);
+  return model.forward(in.pose.unsqueeze(0), in.shape.unsqueeze(0), in.transl.view({1, 3}))
+      .vertices[0];
 }
 
 body::BodyParams apply(const body::BodyParams& base, const BodyDeltas& d) {
