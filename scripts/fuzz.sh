@@ -5,13 +5,25 @@
 # skinned garment GLB, a body OBJ, a JPEG montage, an AMASS motion). Corpora grow in build-fuzz/corpus/<target>/;
 # a crashing input is kept as build-fuzz/crashes/<target>-crash-<sha1>.
 #   scripts/fuzz.sh [SECONDS] [TARGET...]   (default 60 s each, every target)
+#   scripts/fuzz.sh --smoke                 (CI: every target a fixed number of inputs, seed 1,
+#                                            from its seeds alone, so a run repeats exactly)
 # Prints per target: seconds, executions, executions/s, crashes; exits 1 if any target crashed.
 set -euo pipefail
 cd "$(dirname "$0")/.."
-seconds="${1:-60}"
-shift || true
 all=(npz npy ply_mesh splat_ply obj image body_params amass gltf dataset)
-targets=("${@:-${all[@]}}")
+# Inputs per target in --smoke: about 10-20 s each on two idle cores (docs/hardening.md).
+declare -A smoke_runs=([npz]=40000 [npy]=100000 [ply_mesh]=20000 [splat_ply]=30000 [obj]=8000
+  [image]=8000 [body_params]=30000 [amass]=60000 [gltf]=150 [dataset]=60000)
+smoke=0
+if [ "${1:-}" = --smoke ]; then
+  smoke=1
+  shift
+  targets=("${all[@]}")
+else
+  seconds="${1:-60}"
+  shift || true
+  targets=("${@:-${all[@]}}")
+fi
 
 build_dir="${DAMA_FUZZ_DIR:-build-fuzz}"
 seeds="$build_dir/seeds"
@@ -68,19 +80,27 @@ mkdir -p "$build_dir/crashes" "$build_dir/logs"
 printf '| target | seconds | executions | executions/s | crashes |\n| --- | ---: | ---: | ---: | ---: |\n'
 failed=0
 for t in "${targets[@]}"; do
-  corpus="$build_dir/corpus/$t"
+  if [ "$smoke" = 1 ]; then
+    corpus="$build_dir/smoke-corpus/$t"  # fresh each time: the long runs' corpus is not read
+    rm -rf "$corpus"
+    budget=(-runs="${smoke_runs[$t]}" -seed=1)
+  else
+    corpus="$build_dir/corpus/$t"
+    budget=(-max_total_time="$seconds")
+  fi
   mkdir -p "$corpus"
   log="$build_dir/logs/$t.log"
   before=$(find "$build_dir/crashes" -name "$t-*" | wc -l)
   rc=0
-  "$build_dir/fuzz/fuzz_$t" -max_total_time="$seconds" -rss_limit_mb=2048 -malloc_limit_mb=1024 \
+  start=$SECONDS
+  "$build_dir/fuzz/fuzz_$t" "${budget[@]}" -rss_limit_mb=2048 -malloc_limit_mb=1024 \
     -timeout=10 -print_final_stats=1 -artifact_prefix="$build_dir/crashes/$t-" \
     "$corpus" "$seeds/$t" > "$log" 2>&1 || rc=$?
+  took=$((SECONDS - start))
   crashes=$(($(find "$build_dir/crashes" -name "$t-*" | wc -l) - before))
   execs=$(sed -n 's/^stat::number_of_executed_units: *//p' "$log" | tail -1)
-  took=$(sed -n 's/^Done [0-9]* runs in \([0-9]*\) second.*/\1/p' "$log" | tail -1)
-  printf '| %s | %s | %s | %s | %s |\n' "$t" "${took:-$seconds}" "${execs:-0}" \
-    "$(( ${execs:-0} / (${took:-$seconds} > 0 ? ${took:-$seconds} : 1) ))" "$crashes"
+  printf '| %s | %s | %s | %s | %s |\n' "$t" "$took" "${execs:-0}" \
+    "$(( ${execs:-0} / (took > 0 ? took : 1) ))" "$crashes"
   if [ "$rc" -ne 0 ] || [ "$crashes" -gt 0 ]; then
     failed=1
     echo "fuzz: $t failed (exit $rc); see $log" >&2
