@@ -23,7 +23,7 @@ struct Stage1Config {  // label lifting
   // Refinement of the given body fit before lifting (body_refinement.h). Distances are in pixels
   // of a 256-pixel image side, whatever the training resolution.
   bool refine_body = true;
-  int body_iterations = 400;
+  int body_iterations = 800;
   double body_lambda_silhouette = 1.0;  // mean distance of the vertices outside the silhouettes
   double body_lambda_skin = 1.0;        // mean distance of skin pixels beyond the body's projection
   double body_lambda_pose = 0.005;  // Σ_j ρ(‖Δθ_j‖), ρ(x) = x² / (x² + σ²): Geman–McClure
