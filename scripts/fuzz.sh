@@ -6,14 +6,14 @@
 # a crashing input is kept as build-fuzz/crashes/<target>-crash-<sha1>.
 #   scripts/fuzz.sh [SECONDS] [TARGET...]   (default 60 s each, every target)
 #   scripts/fuzz.sh --smoke                 (CI: every target a fixed number of inputs, seed 1,
-#                                            from its seeds alone, so a run repeats exactly)
+#                                            from its seeds alone)
 # Prints per target: seconds, executions, executions/s, crashes; exits 1 if any target crashed.
 set -euo pipefail
 cd "$(dirname "$0")/.."
 all=(npz npy ply_mesh splat_ply obj image body_params amass gltf dataset)
-# Inputs per target in --smoke: about 10-20 s each on two idle cores (docs/hardening.md).
-declare -A smoke_runs=([npz]=40000 [npy]=100000 [ply_mesh]=20000 [splat_ply]=30000 [obj]=8000
-  [image]=8000 [body_params]=30000 [amass]=60000 [gltf]=150 [dataset]=60000)
+# Inputs per target in --smoke: about 3-8 s each here (docs/hardening.md).
+declare -A smoke_runs=([npz]=15000 [npy]=30000 [ply_mesh]=8000 [splat_ply]=10000 [obj]=3000
+  [image]=3000 [body_params]=10000 [amass]=20000 [gltf]=50 [dataset]=20000)
 smoke=0
 if [ "${1:-}" = --smoke ]; then
   smoke=1

@@ -290,6 +290,7 @@ CASES = [
     ("motion without poses", lambda c: anim(c, motion(c.dir / "m.npz", poses=None)), "no 'poses'"),
     ("motion poses wrong width", lambda c: anim(c, motion(c.dir / "m.npz", poses=np.zeros((3, 100)))), "100 values per frame"),
     ("motion trans mismatched", lambda c: anim(c, motion(c.dir / "m.npz", trans=np.zeros((5, 3)))), "'trans'"),
+    ("motion trans not (T, 3)", lambda c: anim(c, motion(c.dir / "m.npz", trans=np.zeros(16))), "16 values; expected (T, 3)"),
     ("motion frame rate empty", lambda c: anim(c, motion(c.dir / "m.npz", rate=np.array([]))), "one number"),
     ("motion frame rate zero", lambda c: anim(c, motion(c.dir / "m.npz", rate=np.array(0.0))), "positive"),
     ("motion NaN pose", lambda c: anim(c, motion(c.dir / "m.npz", poses=np.full((3, 165), np.nan))), "non-finite"),
@@ -369,7 +370,7 @@ CASES = [
 ]
 
 # Inputs that crashed a reader under scripts/fuzz.sh, kept as regression cases (fuzz_regressions/
-# cases.json: the file, the dama arguments with {file} and {out}, the message expected).
+# cases.json: the file, the dama arguments with {file}, {out} and {avatar}, the message expected).
 REGRESSIONS = os.path.join(os.path.dirname(os.path.abspath(__file__)), "fuzz_regressions")
 
 
@@ -377,7 +378,9 @@ def regression_case(entry):
     def prepare(c):
         target = c.dir / entry["file"]
         shutil.copy(os.path.join(REGRESSIONS, entry["file"]), target)
-        return [a.replace("{file}", str(target)).replace("{out}", str(c.out)) for a in entry["args"]]
+        avatar = str(c.avatar) if any("{avatar}" in a for a in entry["args"]) else ""
+        return [a.replace("{file}", str(target)).replace("{out}", str(c.out)).replace("{avatar}", avatar)
+                for a in entry["args"]]
     return ("fuzz regression " + entry["file"], prepare, entry["expect"])
 
 

@@ -44,10 +44,11 @@ Motion read_amass_motion(const std::filesystem::path& path) {
                          " values per frame; expected 165 (SMPL-X) or 156 (SMPL+H)");
   }
   if (npz.has("trans")) {
-    m.trans = npz.get("trans").to(at::kFloat).reshape({-1, 3}).contiguous();
-    require(m.trans.size(0) == T, src,
-            "'trans' has " + std::to_string(m.trans.size(0)) + " frames but 'poses' has " +
-                std::to_string(T));
+    const at::Tensor trans = npz.get("trans").to(at::kFloat);
+    require(trans.numel() == 3 * T, src,
+            "'trans' has " + std::to_string(trans.numel()) + " values; expected (T, 3) for the " +
+                std::to_string(T) + " frames of 'poses'");
+    m.trans = trans.reshape({T, 3}).contiguous();
   } else {
     m.trans = at::zeros({T, 3});
   }
