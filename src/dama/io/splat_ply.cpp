@@ -108,13 +108,8 @@ SplatCloud read_splat_ply(const fs::path& path) {
   const bool three_scales = vd.scalars.count("scale_2") > 0;
   const int scale_cols = three_scales ? 3 : 2;
 
-  SplatCloud s;
-  const auto opts = at::TensorOptions().dtype(at::kFloat);
-  s.means = at::empty({n, 3}, opts);
-  s.quats = at::empty({n, 4}, opts);
-  s.scales = at::empty({n, scale_cols}, opts);
-  s.opacities = at::empty({n}, opts);
-  s.colors = at::empty({n, 3}, opts);
+  // Every column is found, and holds the declared rows, before anything is allocated: a header
+  // may declare more rows than any file holds.
   const std::vector<float>* pos[3] = {&column("x"), &column("y"), &column("z")};
   const std::vector<float>* dc[3] = {&column("f_dc_0"), &column("f_dc_1"), &column("f_dc_2")};
   const std::vector<float>* rot[4] = {&column("rot_0"), &column("rot_1"), &column("rot_2"),
@@ -122,6 +117,19 @@ SplatCloud read_splat_ply(const fs::path& path) {
   std::vector<const std::vector<float>*> scl = {&column("scale_0"), &column("scale_1")};
   if (three_scales) scl.push_back(&column("scale_2"));
   const std::vector<float>& opacity = column("opacity");
+  for (const auto& [name, values] : vd.scalars) {
+    require(static_cast<std::int64_t>(values.size()) == n, source,
+            "element 'vertex' declares " + std::to_string(n) + " rows but property '" + name +
+                "' holds " + std::to_string(values.size()));
+  }
+
+  SplatCloud s;
+  const auto opts = at::TensorOptions().dtype(at::kFloat);
+  s.means = at::empty({n, 3}, opts);
+  s.quats = at::empty({n, 4}, opts);
+  s.scales = at::empty({n, scale_cols}, opts);
+  s.opacities = at::empty({n}, opts);
+  s.colors = at::empty({n, 3}, opts);
 
   float* mp = s.means.data_ptr<float>();
   float* qp = s.quats.data_ptr<float>();
