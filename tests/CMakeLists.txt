@@ -38,7 +38,7 @@ foreach(src ${test_sources})
   endif()
   target_link_libraries(${name} PRIVATE ${module_target} dama_test_support GTest::gtest_main)
   if(name STREQUAL "test_recon_body_refinement")  # its subject comes from dama synth
-    target_link_libraries(${name} PRIVATE dama_synth)
+    target_link_libraries(${name} PRIVATE dama_synth dama_eval)
   endif()
   if(NOT module STREQUAL "core")
     target_precompile_headers(${name} REUSE_FROM dama_pch)

@@ -13,6 +13,7 @@
 #include "dama/body/body_params.h"
 #include "dama/body/skeleton.h"
 #include "dama/core/labels.h"
+#include "dama/eval/body_error.h"
 #include "dama/geometry/rotation.h"
 #include "dama/io/dataset.h"
 #include "dama/recon/body_refinement.h"
@@ -92,6 +93,26 @@ TEST(DistanceToForeground, MatchesBruteForce) {
   }
   EXPECT_TRUE(
       std::isinf(recon::distance_to_foreground(at::zeros({4, 5}, at::kBool))[2][3].item<float>()));
+}
+
+// An elbow bent further moves one of the 22 measured joints, its wrist: the mean is that joint's
+// distance over 22, and the wrist is named as the worst.
+TEST(BodyError, NamesTheWorstJointAndAveragesOverThePelvisAndTwentyOneJoints) {
+  Subject& s = subject();
+  const auto& model = s.rig->coarse;
+  const auto bent =
+      rotated_joint(s.truth, body::kLeftElbow, at::tensor({0.f, 1.f, 0.f}), 20 * kDeg);
+  const double wrist_mm = 1000 * (model.pose(bent).joints[body::kLeftWrist] -
+                                  model.pose(s.truth).joints[body::kLeftWrist])
+                                     .norm()
+                                     .item<double>();
+  ASSERT_GT(wrist_mm, 50);  // a forearm of ~25 cm through 20°
+  const eval::BodyError e = eval::body_error(model, bent, s.truth);
+  EXPECT_EQ(e.worst_joint, "left_wrist");
+  EXPECT_NEAR(e.worst_joint_mm, wrist_mm, 1e-3);
+  EXPECT_NEAR(e.joint_mm, wrist_mm / 22, 1e-3);
+  EXPECT_GT(e.vertex_mm, 0);
+  EXPECT_NEAR(eval::body_error(model, s.truth, s.truth).joint_mm, 0, 1e-9);
 }
 
 TEST(BodyRefinement, RecoversASwungArmAndATranslation) {

@@ -280,7 +280,11 @@ Json to_json(const EvalResult& r) {
                     {"offset_error", offset_json(m.offset)}};
   }
   auto body_json = [](const std::optional<BodyError>& e) {
-    return e ? Json{{"joint_mm", e->joint_mm}, {"vertex_mm", e->vertex_mm}} : Json();
+    return e ? Json{{"joint_mm", e->joint_mm},
+                    {"vertex_mm", e->vertex_mm},
+                    {"worst_joint", e->worst_joint},
+                    {"worst_joint_mm", e->worst_joint_mm}}
+             : Json();
   };
   auto by_label = [&](double (SilhouetteError::*share)(int) const) {
     Json j = Json::object();
@@ -379,10 +383,12 @@ std::string to_markdown(const EvalResult& r) {
   }
   if (r.body_given) {
     out << "\nBody fit vs gt/body.npz: mean joint error " << fmt(r.body_given->joint_mm, 1)
-        << " mm, vertex error " << fmt(r.body_given->vertex_mm, 1) << " mm as given";
+        << " mm, vertex error " << fmt(r.body_given->vertex_mm, 1) << " mm as given (worst joint "
+        << r.body_given->worst_joint << " " << fmt(r.body_given->worst_joint_mm, 1) << " mm)";
     if (r.body_refined)
       out << "; " << fmt(r.body_refined->joint_mm, 1) << " mm, "
-          << fmt(r.body_refined->vertex_mm, 1) << " mm refined";
+          << fmt(r.body_refined->vertex_mm, 1) << " mm refined (worst joint "
+          << r.body_refined->worst_joint << " " << fmt(r.body_refined->worst_joint_mm, 1) << " mm)";
     out << ".\n";
   }
   return out.str();
