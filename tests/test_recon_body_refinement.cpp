@@ -77,6 +77,20 @@ double angle_between_deg(const at::Tensor& a, const at::Tensor& b) {
   return std::acos(std::min(1.0, std::max(-1.0, c))) / kDeg;
 }
 
+// No fitting step, and every data term but `kept` off (the prior is zero at the given fit): the
+// objective at the given fit is that term alone.
+recon::Stage1Config only_term(double recon::Stage1Config::*kept) {
+  const recon::Stage1Config defaults;
+  recon::Stage1Config cfg;
+  cfg.body_iterations = 0;
+  for (auto term :
+       {&recon::Stage1Config::body_lambda_silhouette, &recon::Stage1Config::body_lambda_skin,
+        &recon::Stage1Config::body_lambda_garment, &recon::Stage1Config::body_lambda_contour})
+    cfg.*term = 0;
+  cfg.*kept = defaults.*kept;
+  return cfg;
+}
+
 }  // namespace
 
 TEST(DistanceToForeground, MatchesBruteForce) {
@@ -97,6 +111,41 @@ TEST(DistanceToForeground, MatchesBruteForce) {
 
 // An elbow bent further moves one of the 22 measured joints, its wrist: the mean is that joint's
 // distance over 22, and the wrist is named as the worst.
+// The coverage of a disc (area fractions, as an anti-aliased alpha matte holds them): the outline
+// found on a 4× finer grid lies within a quarter of a pixel of the true circle, inside and out;
+// the pixels alone (coverage ≥ 0.5) place it about a pixel off at worst.
+TEST(SignedDistanceToOutline, FindsADiscsEdgeToASubPixel) {
+  const int n = 64, ss = 16;
+  const double cx = 31.7, cy = 30.2, radius = 10.3;  // index coordinates, pixel centres at integers
+  const auto fine = (at::arange(n * ss, at::kDouble) + 0.5) / ss - 0.5;
+  const auto grid = at::meshgrid({fine, fine}, "ij");
+  const auto inside =
+      ((grid[1] - cx).pow(2) + (grid[0] - cy).pow(2) <= radius * radius).to(at::kFloat);
+  const auto coverage = at::avg_pool2d(inside.view({1, 1, n * ss, n * ss}), {ss, ss}).squeeze();
+  // Largest error over points at known distances from the circle (nearest fine cell).
+  auto largest_error = [&](int scale) {
+    const auto d = recon::signed_distance_to_outline(coverage.contiguous(), scale);
+    EXPECT_EQ(d.size(0), n * scale);
+    double worst = 0;
+    for (double delta : {-2.0, -1.0, -0.3, 0.0, 0.3, 1.0, 2.0}) {
+      for (int k = 0; k < 24; ++k) {
+        const double a = 2 * M_PI * k / 24.0;
+        const double x = cx + (radius + delta) * std::cos(a);
+        const double y = cy + (radius + delta) * std::sin(a);
+        const auto i = static_cast<std::int64_t>(std::lround((y + 0.5) * scale - 0.5));
+        const auto j = static_cast<std::int64_t>(std::lround((x + 0.5) * scale - 0.5));
+        worst = std::max(worst, std::abs(d[i][j].item<double>() / scale - delta));
+      }
+    }
+    return worst;
+  };
+  const double fine_error = largest_error(4), pixel_error = largest_error(1);
+  std::cout << "largest error of the outline's distance: " << fine_error << " px on a 4x grid, "
+            << pixel_error << " px on the pixels\n";
+  EXPECT_LT(fine_error, 0.25);
+  EXPECT_GT(pixel_error, 2 * fine_error);
+}
+
 TEST(BodyError, NamesTheWorstJointAndAveragesOverThePelvisAndTwentyOneJoints) {
   Subject& s = subject();
   const auto& model = s.rig->coarse;
@@ -130,6 +179,9 @@ TEST(BodyRefinement, RecoversASwungArmAndATranslation) {
   };
   auto pelvis = [&](const body::BodyParams& p) { return model.pose(p).joints[0]; };
   EXPECT_NEAR(angle_between_deg(arm(given), arm(s.truth)), 10, 1.5);  // what is to be found
+  std::cout << "arm " << angle_between_deg(arm(r.params), arm(s.truth)) << "° and pelvis "
+            << 1000 * (pelvis(r.params) - pelvis(s.truth)).norm().item<double>()
+            << " mm from the truth\n";
   EXPECT_LE(angle_between_deg(arm(r.params), arm(s.truth)), 2.0);
   EXPECT_LE((pelvis(r.params) - pelvis(s.truth)).norm().item<double>(), 0.005);
   EXPECT_LT(r.silhouette_refined_px, r.silhouette_given_px);
@@ -142,10 +194,7 @@ TEST(BodyRefinement, RecoversASwungArmAndATranslation) {
 // the middle of its trouser leg.
 TEST(BodyRefinement, GarmentTermIsLowestWithTheLegInTheMiddleOfItsTrousers) {
   Subject& s = subject();
-  recon::Stage1Config cfg;
-  cfg.body_iterations = 0;
-  cfg.body_lambda_silhouette = 0;
-  cfg.body_lambda_skin = 0;
+  const recon::Stage1Config cfg = only_term(&recon::Stage1Config::body_lambda_garment);
   ASSERT_GT(cfg.body_lambda_garment, 0);  // on by default
   auto garment_term = [&](double degrees) {
     const body::BodyParams p =
@@ -158,6 +207,29 @@ TEST(BodyRefinement, GarmentTermIsLowestWithTheLegInTheMiddleOfItsTrousers) {
     std::cout << "garment term, thigh swung " << degrees << "°: " << swung << " (0°: " << middle
               << ")\n";
     EXPECT_GT(swung, middle) << degrees << "°";
+  }
+}
+
+// The contour term alone, at the true body and with its shoulders or its stature changed (the
+// bare forearms and hands move sideways or up): lowest at the truth.
+TEST(BodyRefinement, ContourTermIsLowestAtTheTrueShape) {
+  Subject& s = subject();
+  const recon::Stage1Config cfg = only_term(&recon::Stage1Config::body_lambda_contour);
+  ASSERT_GT(cfg.body_lambda_contour, 0);  // on by default
+  auto contour_term = [&](int beta, double change) {
+    body::BodyParams p = s.truth;
+    p.betas = s.truth.betas.clone();
+    p.betas[beta] += change;
+    return recon::refine_body(s.data.train, s.rig->coarse, p, cfg).loss_given;
+  };
+  const double truth = contour_term(0, 0);
+  for (int beta : {0, 2}) {  // stature (10 cm a unit), shoulder width (5 cm a unit)
+    for (double change : {-0.2, -0.1, 0.1, 0.2}) {
+      const double changed = contour_term(beta, change);
+      std::cout << "contour term, beta " << beta << " " << change << ": " << changed
+                << " (truth: " << truth << ")\n";
+      EXPECT_GT(changed, truth) << "beta " << beta << " " << change;
+    }
   }
 }
 

@@ -20,6 +20,8 @@ namespace dama::recon {
 namespace {
 
 constexpr double kReferenceSide = 256.0;
+constexpr int kContourGridSide = 1024;  // the outline's grid: at least this many cells a side
+constexpr double kRimCosine = 0.1;      // |n̂ · ray| below this: a vertex on the body's rim
 constexpr double kDegree = M_PI / 180.0;
 
 // Squared distance transform of one line (Felzenszwalb & Huttenlocher): d[q] = min_p (q−p)² + f[p].
@@ -68,18 +70,20 @@ OffsetInputs offset_inputs(const body::BodyModel& model, const body::BodyParams&
   return in;
 }
 
-// The vertices of `base` moved by `d` (V,3), and the same vertices moving with pose and
-// translation only, the shape offsets detached (V,3): one batch of two through the body model.
-std::pair<at::Tensor, at::Tensor> offset_and_shape_fixed_vertices(const body::BodyModel& model,
-                                                                  const body::BodyParams& base,
-                                                                  const BodyDeltas& d) {
+// The body `base` moved by `d`: its vertices (V,3) and their normals (V,3), and the same vertices
+// moving with pose and translation only, the shape offsets detached (V,3). One batch of two
+// through the body model.
+struct OffsetBody {
+  at::Tensor vertices, normals, shape_fixed_vertices;
+};
+
+OffsetBody offset_body(const body::BodyModel& model, const body::BodyParams& base,
+                       const BodyDeltas& d) {
   const OffsetInputs in = offset_inputs(model, base, d);
-  const auto v =
-      model
-          .forward(at::stack({in.pose, in.pose}), at::stack({in.shape, in.shape.detach()}),
-                   at::stack({in.transl, in.transl}))
-          .vertices;
-  return {v[0], v[1]};
+  const auto posed =
+      model.forward(at::stack({in.pose, in.pose}), at::stack({in.shape, in.shape.detach()}),
+                    at::stack({in.transl, in.transl}));
+  return {posed.vertices[0], posed.normals[0], posed.vertices[1]};
 }
 
 // One training view as the refinement sees it.
@@ -93,6 +97,12 @@ struct MaskView {
   at::Tensor skin_pixels;     // (S,2) float32 (x, y) pixel centres labelled skin, index coords
   at::Tensor garment_pixels;  // (G,2) float32 likewise, pixels labelled upper or lower
   double skin_tolerance = 0;  // px: a skin pixel this close to a coverage point is covered
+  at::Tensor centre;          // (3) camera centre, world
+  // Signed distance (px) to the subject's outline, from its coverage (alpha when the image has
+  // one) upsampled `edge_scale` times: (H·s, W·s) float32, > 0 outside.
+  at::Tensor edge_distance;
+  int edge_scale = 1;
+  at::Tensor contour_ok;  // (H,W) bool: skin or background, no other label within 2 px
 };
 
 // Points (V,3) → index coordinates (V,2) of their projections (pixel centres at integers).
@@ -104,21 +114,42 @@ at::Tensor project(const MaskView& v, const at::Tensor& points) {
   return at::stack({x, y}, 1);
 }
 
-// Bilinear value of the containment distance at xy (V,2), differentiable in xy; beyond the
-// image border the distance to the border is added.
-at::Tensor outside_distance_at(const MaskView& v, const at::Tensor& xy) {
+// Bilinear value of `field` (H,W) at index coordinates xy (V,2), differentiable in xy; beyond the
+// field's border the distance to the border is added.
+at::Tensor distance_field_at(const at::Tensor& field, const at::Tensor& xy) {
+  const std::int64_t h = field.size(0), w = field.size(1);
   const auto x = xy.select(1, 0), y = xy.select(1, 1);
-  const auto xc = x.clamp(0, v.width - 1), yc = y.clamp(0, v.height - 1);
+  const auto xc = x.clamp(0, w - 1), yc = y.clamp(0, h - 1);
   const auto beyond = (x - xc).abs() + (y - yc).abs();
-  const auto x0 = xc.detach().floor().clamp_max(v.width - 2).to(at::kLong);
-  const auto y0 = yc.detach().floor().clamp_max(v.height - 2).to(at::kLong);
+  const auto x0 = xc.detach().floor().clamp_max(w - 2).to(at::kLong);
+  const auto y0 = yc.detach().floor().clamp_max(h - 2).to(at::kLong);
   const auto fx = xc - x0.to(at::kFloat), fy = yc - y0.to(at::kFloat);
-  const auto flat = v.outside.view({-1});
+  const auto flat = field.view({-1});
   auto at_px = [&](const at::Tensor& yy, const at::Tensor& xx) {
-    return flat.index_select(0, yy * v.width + xx);
+    return flat.index_select(0, yy * w + xx);
   };
   return (1 - fy) * ((1 - fx) * at_px(y0, x0) + fx * at_px(y0, x0 + 1)) +
          fy * ((1 - fx) * at_px(y0 + 1, x0) + fx * at_px(y0 + 1, x0 + 1)) + beyond;
+}
+
+// Bilinear value of the containment distance at xy (V,2) in view `v`.
+at::Tensor outside_distance_at(const MaskView& v, const at::Tensor& xy) {
+  return distance_field_at(v.outside, xy);
+}
+
+// Signed distance (px of the view) to the outline at xy (V,2): the fine field, sampled at the
+// same points (a fine cell centre i lies at (i + 0.5) / s − 0.5 in view index coordinates).
+at::Tensor edge_distance_at(const MaskView& v, const at::Tensor& xy) {
+  const double s = v.edge_scale;
+  return distance_field_at(v.edge_distance, (xy + 0.5) * s - 0.5) / s;
+}
+
+// (H,W) bool: pixels within `radius` (Chebyshev) of a true pixel of `m` (H,W) bool.
+at::Tensor dilated(const at::Tensor& m, int radius) {
+  const auto f = m.to(at::kFloat).view({1, 1, m.size(0), m.size(1)});
+  return at::max_pool2d(f, {2 * radius + 1, 2 * radius + 1}, {1, 1}, {radius, radius})
+      .squeeze()
+      .gt(0.5);
 }
 
 // Points that cover the body's surface about twice as densely as its vertices: the vertices,
@@ -210,13 +241,22 @@ std::vector<MaskView> mask_views(const std::vector<View>& views, const body::Bod
     const auto garment = (view.mask == kUpper) | (view.mask == kLower);
     m.garment_pixels = pixel_centres(garment, cfg.body_skin_pixels);
     m.skin_tolerance = std::max(0.5, 0.75 * median_spacing_px(m, vertices, model.faces()));
+    if (cfg.body_lambda_contour > 0) {
+      m.centre = -at::matmul(m.rotation.t(), m.translation);
+      m.edge_scale = std::max(1, kContourGridSide / std::max(m.width, m.height));
+      const auto cov =
+          view.alpha.defined() ? view.alpha.squeeze(2).to(at::kFloat) : fg.to(at::kFloat);
+      m.edge_distance = signed_distance_to_outline(cov.contiguous(), m.edge_scale);
+      const auto other = (view.mask != kBackground) & (view.mask != kSkin);
+      m.contour_ok = dilated(view.mask == kSkin, 2) & ~dilated(other, 2);
+    }
     out.push_back(std::move(m));
   }
   return out;
 }
 
 struct Objective {
-  at::Tensor total, silhouette_px, skin_px;
+  at::Tensor total, silhouette_px, skin_px, garment_px, contour_px;
 };
 
 class BodyObjective {
@@ -239,17 +279,17 @@ class BodyObjective {
     const bool garments = cfg_.body_lambda_garment > 0;
     // The garment term moves pose and placement only: through the shape it would fatten the body
     // into its clothes.
-    at::Tensor v, posed_only;
-    if (garments)
-      std::tie(v, posed_only) = offset_and_shape_fixed_vertices(model_, given_, d);
-    else
-      v = offset_body_vertices(model_, given_, d);
-    at::Tensor silhouette = at::zeros({}), skin = at::zeros({}), garment = at::zeros({});
+    const OffsetBody body = offset_body(model_, given_, d);
+    const at::Tensor& v = body.vertices;
+    const at::Tensor& posed_only = body.shape_fixed_vertices;
+    at::Tensor silhouette = at::zeros({}), skin = at::zeros({}), garment = at::zeros({}),
+               contour = at::zeros({});
     std::size_t used = 0;
     for (std::size_t i = first; i < views_.size(); i += stride, ++used) {
       const MaskView& view = views_[i];
       const auto xy = project(view, v);
       silhouette = silhouette + view.unit * outside_distance_at(view, xy).mean();
+      if (cfg_.body_lambda_contour > 0) contour = contour + contour_px(view, v, body.normals, xy);
       const bool garment_view = garments && view.garment_pixels.size(0) > 0;
       if (view.skin_pixels.size(0) == 0 && !garment_view) continue;
       const geometry::PlaneIndex cover = projected_coverage(view, v);
@@ -265,15 +305,43 @@ class BodyObjective {
     silhouette = silhouette / n;
     skin = skin / n;
     garment = garment / n;
+    contour = contour / n;
     const BodyPrior prior{cfg_.body_lambda_pose, cfg_.body_pose_sigma_deg,
                           cfg_.body_lambda_translation, cfg_.body_translation_sigma,
                           cfg_.body_lambda_shape};
     return {cfg_.body_lambda_silhouette * silhouette + cfg_.body_lambda_skin * skin +
-                cfg_.body_lambda_garment * garment + body_prior(d, prior),
-            silhouette, skin};
+                cfg_.body_lambda_garment * garment + cfg_.body_lambda_contour * contour +
+                body_prior(d, prior),
+            silhouette, skin, garment, contour};
   }
 
  private:
+  // Mean robust distance (px of a 256-pixel side) of the body's rim vertices to the outline where
+  // the outline is skin against background: the rim of a bare limb lies on its silhouette's edge,
+  // at the sub-pixel place the coverage says. ρ(x) = σ x² / (x² + σ²), σ = 1 px; rim vertices more
+  // than 3 px from the outline (occluded, or facing another part) are not counted.
+  at::Tensor contour_px(const MaskView& view, const at::Tensor& v, const at::Tensor& normals,
+                        const at::Tensor& xy) const {
+    at::Tensor selected;
+    {
+      at::NoGradGuard no_grad;
+      const auto ray = v.detach() - view.centre.view({1, 3});
+      const auto cosine = (normals.detach() * ray).sum(1) / ray.norm(2, 1);
+      const auto ij = xy.detach().round().to(at::kLong);
+      const auto inside = (ij.select(1, 0) >= 0) & (ij.select(1, 0) < view.width) &
+                          (ij.select(1, 1) >= 0) & (ij.select(1, 1) < view.height);
+      const auto flat = (ij.select(1, 1).clamp(0, view.height - 1) * view.width +
+                         ij.select(1, 0).clamp(0, view.width - 1));
+      const auto ok = view.contour_ok.view({-1}).index_select(0, flat);
+      const auto near = edge_distance_at(view, xy.detach()).abs() < 3.0;
+      selected = ((cosine.abs() < kRimCosine) & inside & ok & near).nonzero().view({-1});
+    }
+    if (selected.numel() == 0) return at::zeros({});
+    const auto e = view.unit * edge_distance_at(view, xy.index_select(0, selected));
+    const auto e2 = e.pow(2);
+    return (e2 / (e2 + 1.0)).mean();
+  }
+
   // A search index over the coverage points of `vertices` projected into `view`.
   geometry::PlaneIndex projected_coverage(const MaskView& view, const at::Tensor& vertices) const {
     at::NoGradGuard no_grad;
@@ -364,6 +432,18 @@ at::Tensor distance_to_foreground(const at::Tensor& foreground) {
     for (std::int64_t x = 0; x < w; ++x) o[y * w + x] = static_cast<float>(std::sqrt(d[x]));
   }
   return out;
+}
+
+at::Tensor signed_distance_to_outline(const at::Tensor& coverage, int scale) {
+  const auto fine = scale == 1 ? coverage
+                               : at::upsample_bilinear2d(
+                                     coverage.view({1, 1, coverage.size(0), coverage.size(1)}),
+                                     {coverage.size(0) * scale, coverage.size(1) * scale}, false)
+                                     .squeeze();
+  const auto fg = fine >= 0.5;
+  const auto out = (distance_to_foreground(fg) - 0.5).clamp_min(0);
+  const auto in = (distance_to_foreground(~fg) - 0.5).clamp_min(0);
+  return at::where(fg, -in, out).contiguous();
 }
 
 BodyRefinement refine_body(const std::vector<View>& views, const body::BodyModel& model,

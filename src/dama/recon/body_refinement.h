@@ -9,7 +9,10 @@
 //   - skin coverage: every pixel labelled skin is covered by the projected body (skin is the
 //     body's own surface).
 // Neither needs visibility, and neither pulls the body out into a loose garment, which a label or
-// alpha render against the masks would. A third, robust term pulls pose and placement (not shape)
+// alpha render against the masks would. Both are one-sided and hold a limb to about a pixel; where
+// the outline is bare skin against background, a robust contour term puts the body's rim on it,
+// both ways and to a fraction of a pixel (from the images' alpha mattes, on a finer grid), which
+// is what fixes the shape. A further robust term pulls pose and placement (not shape)
 // so that the pixels of shirts and trousers lie over the projected body: a limb moves towards the
 // middle of its sleeve or trouser leg, which the first two leave anywhere inside it. The global
 // orientation, translation, the 21 body joints and the betas move under these terms and a prior
@@ -70,5 +73,10 @@ at::Tensor body_prior(const BodyDeltas& d, const BodyPrior& weights);
 // Euclidean distance (pixels) from every pixel centre to the nearest foreground pixel centre,
 // 0 on the foreground; +inf everywhere when there is none. foreground: (H,W) bool → (H,W) float32.
 at::Tensor distance_to_foreground(const at::Tensor& foreground);
+
+// Signed distance to the outline where `coverage` (H,W) float32 crosses 0.5, on a grid `scale`
+// times finer (bilinear upsampling of the coverage): (H·scale, W·scale) float32 in fine cells,
+// > 0 outside, the outline half a cell from the cell centres on either side of it.
+at::Tensor signed_distance_to_outline(const at::Tensor& coverage, int scale);
 
 }  // namespace dama::recon

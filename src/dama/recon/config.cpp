@@ -13,7 +13,7 @@ NLOHMANN_DEFINE_TYPE_NON_INTRUSIVE_WITH_DEFAULT(
     body_iterations, body_lambda_silhouette, body_lambda_skin, body_lambda_pose,
     body_pose_sigma_deg, body_lambda_translation, body_translation_sigma, body_lambda_shape,
     body_lr_pose, body_lr_translation, body_lr_shape, body_lambda_garment, body_garment_sigma_px,
-    body_skin_pixels, body_views_per_iteration)
+    body_lambda_contour, body_skin_pixels, body_views_per_iteration)
 NLOHMANN_DEFINE_TYPE_NON_INTRUSIVE_WITH_DEFAULT(Stage2Config, enabled, area_threshold)
 NLOHMANN_DEFINE_TYPE_NON_INTRUSIVE_WITH_DEFAULT(
     Stage3Config, iterations_per_layer, joint_iterations, copies_garment, copies_skin, lambda_color,

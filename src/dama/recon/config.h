@@ -28,16 +28,19 @@ struct Stage1Config {  // label lifting
   double body_lambda_skin = 1.0;        // mean distance of skin pixels beyond the body's projection
   double body_lambda_pose = 0.005;  // Σ_j ρ(‖Δθ_j‖), ρ(x) = x² / (x² + σ²): Geman–McClure
   double body_pose_sigma_deg = 8.0;
-  double body_lambda_translation = 0.02;  // ‖Δt‖² / σ_t²
-  double body_translation_sigma = 0.05;   // m
-  double body_lambda_shape = 0.05;        // ‖Δβ‖²
-  double body_lr_pose = 0.005;            // rad
-  double body_lr_translation = 0.003;     // m
+  double body_lambda_translation = 0.002;  // ‖Δt‖² / σ_t²
+  double body_translation_sigma = 0.05;    // m
+  double body_lambda_shape = 0.005;        // ‖Δβ‖²
+  double body_lr_pose = 0.005;             // rad
+  double body_lr_translation = 0.003;      // m
   double body_lr_shape = 0.01;
   // ρ(distance of garment pixels beyond the body's projection), ρ(x) = σ x² / (x² + σ²): a limb
   // is pulled towards the middle of its sleeve or trouser leg, a loose hem hardly pulls.
   double body_lambda_garment = 0.5;
   double body_garment_sigma_px = 2.0;
+  // ρ(distance of the body's rim to the outline where it is skin against background), sub-pixel
+  // from the images' alpha.
+  double body_lambda_contour = 0.3;
   int body_skin_pixels = 2000;       // skin (and garment) pixels per view (an even subsample)
   int body_views_per_iteration = 4;  // interleaved subsets of the training views
 };
