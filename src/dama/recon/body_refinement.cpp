@@ -256,7 +256,7 @@ std::vector<MaskView> mask_views(const std::vector<View>& views, const body::Bod
 }
 
 struct Objective {
-  at::Tensor total, silhouette_px, skin_px, garment_px, contour_px;
+  at::Tensor total, silhouette_px, skin_px;
 };
 
 class BodyObjective {
@@ -312,14 +312,14 @@ class BodyObjective {
     return {cfg_.body_lambda_silhouette * silhouette + cfg_.body_lambda_skin * skin +
                 cfg_.body_lambda_garment * garment + cfg_.body_lambda_contour * contour +
                 body_prior(d, prior),
-            silhouette, skin, garment, contour};
+            silhouette, skin};
   }
 
  private:
   // Mean robust distance (px of a 256-pixel side) of the body's rim vertices to the outline where
   // the outline is skin against background: the rim of a bare limb lies on its silhouette's edge,
-  // at the sub-pixel place the coverage says. ρ(x) = σ x² / (x² + σ²), σ = 1 px; rim vertices more
-  // than 3 px from the outline (occluded, or facing another part) are not counted.
+  // at the sub-pixel place the coverage says. ρ(e) = e² / (e² + 1 px²); rim vertices more than
+  // 3 px from the outline (occluded, or facing another part) are not counted.
   at::Tensor contour_px(const MaskView& view, const at::Tensor& v, const at::Tensor& normals,
                         const at::Tensor& xy) const {
     at::Tensor selected;
