@@ -123,3 +123,18 @@ TEST(TrainingData, OnlyAnAlphaChannelThatMatchesTheMasksIsUsed) {
     EXPECT_EQ(data.train.front().alpha.defined(), !opaque);
   }
 }
+
+TEST(TrainingData, PixelFootprintIsTheMedianDepthOverFocalLength) {
+  std::vector<recon::View> views(3);
+  const double focals[] = {400, 100, 200};
+  for (int i = 0; i < 3; ++i) {
+    views[i].camera = camera(64, 64);
+    views[i].camera.K[0] = focals[i];
+  }
+  const geometry::Vec3 point{0.1, 0.2, 0.3};
+  const double depth = views[0].camera.to_camera(point).z;
+  ASSERT_GT(depth, 0.5);
+  EXPECT_NEAR(recon::pixel_footprint(views, point), depth / 200, 1e-12);
+  views.pop_back();  // focals 400 and 100: the lower median
+  EXPECT_NEAR(recon::pixel_footprint(views, point), depth / 400, 1e-12);
+}

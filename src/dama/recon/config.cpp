@@ -17,11 +17,11 @@ NLOHMANN_DEFINE_TYPE_NON_INTRUSIVE_WITH_DEFAULT(
 NLOHMANN_DEFINE_TYPE_NON_INTRUSIVE_WITH_DEFAULT(Stage2Config, enabled, area_threshold)
 NLOHMANN_DEFINE_TYPE_NON_INTRUSIVE_WITH_DEFAULT(
     Stage3Config, iterations_per_layer, joint_iterations, copies_garment, copies_skin, lambda_color,
-    lambda_mask, lambda_aniso, lambda_thin, thin_scale, thin_scale_cap, lambda_normal,
-    lambda_distance, lambda_rotation, lr_position, lr_color, lr_scale, lr_rotation, lr_opacity,
-    decay_position, init_offsets_from_hull, hull_fraction, hull_max_height, init_color_from_images,
-    skin_under_garments, distance_on_surface, hair_priors, joint_rotations, joint_colors,
-    joint_scales, optimise_opacity, initial_opacity, joint_body, joint_body_lr_pose,
+    lambda_mask, lambda_aniso, lambda_thin, thin_scale, thin_scale_min_pixels, thin_scale_cap,
+    lambda_normal, lambda_distance, lambda_rotation, lr_position, lr_color, lr_scale, lr_rotation,
+    lr_opacity, decay_position, init_offsets_from_hull, hull_fraction, hull_max_height,
+    init_color_from_images, skin_under_garments, distance_on_surface, hair_priors, joint_rotations,
+    joint_colors, joint_scales, optimise_opacity, initial_opacity, joint_body, joint_body_lr_pose,
     joint_body_lr_translation, joint_body_lambda_pose, joint_body_lambda_translation)
 NLOHMANN_DEFINE_TYPE_NON_INTRUSIVE_WITH_DEFAULT(ReconConfig, preset, seed, resolution, subdivide,
                                                 builtin_faces, mean_param, method, checkpoint_every,
@@ -80,6 +80,7 @@ ReconConfig preset_config(const std::string& name) {
     // Garment surfels of ~0.75 px (8 mm pixels at 256² and a 2.2 m rig): anti-aliased, thinner
     // ones are drawn translucent (docs/reconstruction.md).
     c.stage3.thin_scale = 0.006;
+    c.stage3.thin_scale_min_pixels = 0;  // the value above is already 0.75 px at 256²
     // The mask term at 0.1 instead of the authors' 10: the colour term on a random background
     // sees the outline too, and a strong mask term held the garments inside their surface
     // (measured on the synthetic subjects, docs/reconstruction.md).
@@ -97,6 +98,7 @@ ReconConfig preset_config(const std::string& name) {
     c.stage3.joint_iterations = 30;
     c.stage3.copies_garment = 2;
     c.stage3.thin_scale = 0.016;  // ~0.75 px at 96²
+    c.stage3.thin_scale_min_pixels = 0;
     scale_color_rate(c.stage3);
     return c;
   }

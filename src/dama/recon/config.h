@@ -62,6 +62,9 @@ struct Stage3Config {  // per-layer geometry + appearance, then joint refinement
   double lambda_aniso = 10.0;  // skin/hair: relu(max s / min s − 1)
   double lambda_thin = 1e4;    // garments: |s − thin_scale| (authors' choice)
   double thin_scale = 0.002;
+  // … but at least this many pixels at the body (training views): anti-aliased, a sub-pixel
+  // surfel is drawn translucent. On the synthetic rig 0.75 px is 1.5 mm at 1024², 3 mm at 512².
+  double thin_scale_min_pixels = 0.75;
   bool thin_scale_cap = true;  // garment scales above thin_scale penalised only (authors: both)
   double lambda_normal = 0.1;
   double lambda_distance = 1.0;    // L_d: canonical distance of μ to its face centre

@@ -149,6 +149,20 @@ void start_at_hull(const StageContext& ctx, const Stage3Config& cfg,
   for (auto* g : layers) model::set_offsets(*g, s, per_face.index_select(0, g->face_id));
 }
 
+// The garments' thin scale raised to `thin_scale_min_pixels` at the body's centre.
+Stage3Config with_visible_thin_scale(const StageContext& ctx, Stage3Config cfg) {
+  if (cfg.thin_scale_min_pixels <= 0) return cfg;
+  const auto c = ctx.posed.surface.vertices.mean(0).to(at::kDouble);  // (3)
+  const geometry::Vec3 centre{c[0].item<double>(), c[1].item<double>(), c[2].item<double>()};
+  const double visible = cfg.thin_scale_min_pixels * pixel_footprint(ctx.data->train, centre);
+  if (visible > cfg.thin_scale) {
+    log_info("stage 3: garment thin scale ", cfg.thin_scale * 1000, " → ", visible * 1000, " mm (",
+             cfg.thin_scale_min_pixels, " px at the body)");
+    cfg.thin_scale = visible;
+  }
+  return cfg;
+}
+
 struct LayerState {
   int label;
   model::AnchoredGaussians g;
@@ -358,9 +372,10 @@ void stack_seeds(const model::AnchorSurface& surface, std::vector<LayerState>& l
 
 }  // namespace
 
-avatar::LayeredAvatar fit_layers(const StageContext& ctx, const Stage3Config& cfg,
+avatar::LayeredAvatar fit_layers(const StageContext& ctx, const Stage3Config& config,
                                  const LiftedLabels& lifted, body::BodyParams* refined_body) {
   const auto& surface = ctx.posed.surface;
+  const Stage3Config cfg = with_visible_thin_scale(ctx, config);
   const at::Tensor mean_colors = label_mean_colors(*ctx.data);
   std::vector<LayerState> layers;
   for (int label = kSkin; label < kNumLabels; ++label) {

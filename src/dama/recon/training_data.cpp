@@ -2,6 +2,7 @@
 
 #include <ATen/ATen.h>
 
+#include <algorithm>
 #include <cmath>
 
 #include "dama/core/error.h"
@@ -82,6 +83,15 @@ TrainingData load_training_data(const io::Dataset& dataset, int resolution) {
   require(!data.train.empty(), (dataset.root / "scene.json").string(), "no training views");
   data.rig_radius = radius / data.train.size();
   return data;
+}
+
+double pixel_footprint(const std::vector<View>& views, geometry::Vec3 point) {
+  require(!views.empty(), "pixel footprint", "no views");
+  std::vector<double> metres;
+  for (const View& v : views) metres.push_back(v.camera.to_camera(point).z / v.camera.fx());
+  const auto middle = metres.begin() + (metres.size() - 1) / 2;
+  std::nth_element(metres.begin(), middle, metres.end());
+  return *middle;
 }
 
 at::Tensor on_background(const View& view, const at::Tensor& background) {

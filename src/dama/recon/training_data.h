@@ -26,6 +26,10 @@ struct TrainingData {
   double rig_radius = 1.5;  // mean distance of the training cameras to the world origin
 };
 
+// Metres that one pixel spans at `point` (world): the median over `views` of its camera-space
+// depth over the focal length (the lower median for an even count).
+double pixel_footprint(const std::vector<View>& views, geometry::Vec3 point);
+
 // Area-averaged RGB and alpha, pixel-centre (nearest) labels; K scaled with the image.
 View resize_view(const View& view, int longest_side);
 
