@@ -143,6 +143,18 @@ TEST(Jpeg, RoundTripApproximate) {
   EXPECT_DAMA_ERROR(io::write_jpeg(dir / "a.jpg", at::zeros({2, 2, 4})), "a.jpg");
 }
 
+// Found by fuzzing: stb decodes a truncated JPEG from what is there, for seconds when a few
+// hundred bytes declare thousands of pixels a side. A JPEG needs a bit per 8 x 8 block at least.
+TEST(Jpeg, ATruncatedJpegIsRefusedAUniformOneIsNot) {
+  test::TempDir dir;
+  io::write_jpeg(dir / "white.jpg", at::ones({1024, 1024, 3}), 10);  // the most compressible
+  EXPECT_EQ(io::read_image(dir / "white.jpg").size(0), 1024);
+  const std::string bytes = read_file(dir / "white.jpg");
+  test::write_bytes(dir / "cut.jpg", bytes.substr(0, 1024 * 1024 / 512 - 1));
+  EXPECT_DAMA_ERROR(io::read_image(dir / "cut.jpg"), "cut.jpg");
+  EXPECT_DAMA_ERROR(io::read_image(dir / "cut.jpg"), "is truncated");
+}
+
 TEST(ImageCorrupt, MissingEmptyGarbageTruncatedNamed) {
   test::TempDir dir;
   EXPECT_DAMA_ERROR(io::read_image(dir / "none.png"), "none.png");

@@ -90,13 +90,22 @@ void require_png_chunks_inside(const std::string& bytes, const std::string& sour
 }
 
 // Decoded images become (H,W,C) float32 tensors: refuse a header whose size would need more than
-// 2^28 values (1 GiB) before stb allocates it (a small file can declare a huge image).
+// 2^28 values (1 GiB) before stb allocates it (a small file can declare a huge image). Refuse
+// too a JPEG too short for its size: stb decodes a truncated one, filling in what is missing
+// (a 914-byte file declaring 6144 x 6144 pixels took seconds).
 void require_plausible_size(const stbi_uc* data, int len, const std::string& source) {
   int w = 0, h = 0, c = 0;
   if (!stbi_info_from_memory(data, len, &w, &h, &c)) return;  // stb's own error follows
+  const std::string size = std::to_string(w) + " x " + std::to_string(h);
   require(std::int64_t(w) * h * std::max(c, 1) <= (std::int64_t(1) << 28), source,
-          "image of " + std::to_string(w) + " x " + std::to_string(h) + " x " + std::to_string(c) +
-              " values is too large (more than 2^28)");
+          "image of " + size + " x " + std::to_string(c) + " values is too large (more than 2^28)");
+  // Huffman-coded JPEG (the only kind stb reads) spends at least one bit on every 8 x 8 block
+  // of its full-resolution component.
+  const bool jpeg = len >= 3 && data[0] == 0xFF && data[1] == 0xD8 && data[2] == 0xFF;
+  const std::int64_t least = std::int64_t(w / 8) * (h / 8) / 8;
+  require(!jpeg || len >= least, source,
+          "JPEG of " + size + " pixels is truncated: its coded data needs at least " +
+              std::to_string(least) + " bytes, the file has " + std::to_string(len));
 }
 
 void append_bytes(void* context, void* data, int size) {
