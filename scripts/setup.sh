@@ -10,7 +10,7 @@ cd "$(dirname "$0")/.."
 
 packages=(
   build-essential cmake pkg-config ccache
-  libtorch-dev nlohmann-json3-dev libcli11-dev libstb-dev libzip-dev zlib1g-dev
+  libtorch-dev nlohmann-json3-dev libcli11-dev libstb-dev libjpeg62-turbo-dev libzip-dev zlib1g-dev
   libnanoflann-dev libassimp-dev libgtest-dev libgmock-dev libbenchmark-dev
   libcpp-httplib-dev chromium
   python3-numpy

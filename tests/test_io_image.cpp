@@ -141,6 +141,11 @@ TEST(Jpeg, RoundTripApproximate) {
   ASSERT_EQ(back.sizes(), ramp.sizes());
   EXPECT_LT((back - ramp).abs().max().item<float>(), 0.05f);
   EXPECT_DAMA_ERROR(io::write_jpeg(dir / "a.jpg", at::zeros({2, 2, 4})), "a.jpg");
+  const io::ImageInfo info = io::read_image_info(dir / "r.jpg");
+  EXPECT_EQ(info.width, 32);
+  EXPECT_EQ(info.height, 24);
+  EXPECT_EQ(info.channels, 3);
+  EXPECT_DAMA_ERROR(io::read_label_png(dir / "r.jpg"), "is a JPEG");  // lossy: no label mask
 }
 
 // Found by fuzzing: stb decodes a truncated JPEG from what is there, for seconds when a few
@@ -153,6 +158,9 @@ TEST(Jpeg, ATruncatedJpegIsRefusedAUniformOneIsNot) {
   test::write_bytes(dir / "cut.jpg", bytes.substr(0, 1024 * 1024 / 512 - 1));
   EXPECT_DAMA_ERROR(io::read_image(dir / "cut.jpg"), "cut.jpg");
   EXPECT_DAMA_ERROR(io::read_image(dir / "cut.jpg"), "is truncated");
+  // Cut after a tenth of the data that a uniform image needs: libjpeg's warning is an error.
+  test::write_bytes(dir / "end.jpg", bytes.substr(0, bytes.size() - bytes.size() / 10));
+  EXPECT_DAMA_ERROR(io::read_image(dir / "end.jpg"), "cannot decode JPEG");
 }
 
 TEST(ImageCorrupt, MissingEmptyGarbageTruncatedNamed) {

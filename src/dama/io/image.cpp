@@ -10,16 +10,17 @@
 
 #include "dama/core/atomic_write.h"
 #include "dama/core/error.h"
+#include "dama/io/jpeg.h"
 #include "dama/io/tensor_checks.h"
 
 // The single definition of stb's implementation in dama.
 #define STB_IMAGE_IMPLEMENTATION
 #define STB_IMAGE_WRITE_IMPLEMENTATION
 #define STBI_FAILURE_USERMSG
-// TGA has no signature: stb's last-resort TGA loader took any unrecognised bytes for one (a
-// 52-byte file became a 2080 x 6188 image of zeros, decoded for seconds). Every other format
-// stb reads is recognised by its first bytes.
-#define STBI_NO_TGA
+// PNG only: JPEG goes to libjpeg-turbo (jpeg.h), and stb's other decoders are not needed (its
+// last-resort TGA loader took any unrecognised bytes for an image: 52 bytes became 2080 x 6188
+// zeros, decoded for seconds).
+#define STBI_ONLY_PNG
 #include <stb_image.h>
 #include <stb_image_write.h>
 
@@ -90,22 +91,13 @@ void require_png_chunks_inside(const std::string& bytes, const std::string& sour
 }
 
 // Decoded images become (H,W,C) float32 tensors: refuse a header whose size would need more than
-// 2^28 values (1 GiB) before stb allocates it (a small file can declare a huge image). Refuse
-// too a JPEG too short for its size: stb decodes a truncated one, filling in what is missing
-// (a 914-byte file declaring 6144 x 6144 pixels took seconds).
+// 2^28 values (1 GiB) before stb allocates it (a small file can declare a huge image).
 void require_plausible_size(const stbi_uc* data, int len, const std::string& source) {
   int w = 0, h = 0, c = 0;
   if (!stbi_info_from_memory(data, len, &w, &h, &c)) return;  // stb's own error follows
-  const std::string size = std::to_string(w) + " x " + std::to_string(h);
   require(std::int64_t(w) * h * std::max(c, 1) <= (std::int64_t(1) << 28), source,
-          "image of " + size + " x " + std::to_string(c) + " values is too large (more than 2^28)");
-  // Huffman-coded JPEG (the only kind stb reads) spends at least one bit on every 8 x 8 block
-  // of its full-resolution component.
-  const bool jpeg = len >= 3 && data[0] == 0xFF && data[1] == 0xD8 && data[2] == 0xFF;
-  const std::int64_t least = std::int64_t(w / 8) * (h / 8) / 8;
-  require(!jpeg || len >= least, source,
-          "JPEG of " + size + " pixels is truncated: its coded data needs at least " +
-              std::to_string(least) + " bytes, the file has " + std::to_string(len));
+          "image of " + std::to_string(w) + " x " + std::to_string(h) + " x " + std::to_string(c) +
+              " values is too large (more than 2^28)");
 }
 
 void append_bytes(void* context, void* data, int size) {
@@ -133,6 +125,7 @@ void write_encoded(const fs::path& path, const at::Tensor& bytes, bool jpeg, int
 
 at::Tensor decode_image(const std::string& bytes, const std::string& source) {
   const int len = checked_size(bytes, source);
+  if (detail::is_jpeg(bytes)) return detail::decode_jpeg(bytes, source);
   const auto* data = reinterpret_cast<const stbi_uc*>(bytes.data());
   require_png_chunks_inside(bytes, source);
   require_plausible_size(data, len, source);
@@ -177,6 +170,8 @@ void write_jpeg(const fs::path& path, const at::Tensor& image, int quality) {
 at::Tensor read_label_png(const fs::path& path) {
   const std::string bytes = read_file(path);
   const int len = checked_size(bytes, path.string());
+  require(!detail::is_jpeg(bytes), path.string(),
+          "label mask must be a PNG of label ids, this is a JPEG (lossy: its labels would blur)");
   const auto* data = reinterpret_cast<const stbi_uc*>(bytes.data());
   require_png_chunks_inside(bytes, path.string());
   require_plausible_size(data, len, path.string());
@@ -208,13 +203,17 @@ void write_label_png(const fs::path& path, const at::Tensor& labels) {
 
 ImageInfo read_image_info(const fs::path& path) {
   require_file(path);
+  const std::string bytes = read_file(path);
+  if (detail::is_jpeg(bytes)) {
+    const auto jpeg = detail::read_jpeg_header(bytes, path.string());
+    return {jpeg.width, jpeg.height, jpeg.channels, false};
+  }
+  const int len = checked_size(bytes, path.string());
+  const auto* data = reinterpret_cast<const stbi_uc*>(bytes.data());
   ImageInfo info;
-  FILE* file = std::fopen(path.c_str(), "rb");
-  require(file != nullptr, path.string(), "cannot open");
-  const int ok = stbi_info_from_file(file, &info.width, &info.height, &info.channels);
-  if (ok) info.is_16_bit = stbi_is_16_bit_from_file(file) != 0;
-  std::fclose(file);
-  require(ok != 0, path.string(), failure("cannot read image header"));
+  require(stbi_info_from_memory(data, len, &info.width, &info.height, &info.channels) != 0,
+          path.string(), failure("cannot read image header"));
+  info.is_16_bit = stbi_is_16_bit_from_memory(data, len) != 0;
   return info;
 }
 

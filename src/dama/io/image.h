@@ -1,7 +1,7 @@
 #pragma once
-// Images on disk (stb): PNG/JPEG in, PNG (and JPEG previews) out. In memory images are
-// (H,W,C) float32 in [0,1] (DESIGN.md §3); label masks are (H,W) uint8 label ids.
-// Every reader error is a dama::Error naming the file; every writer is atomic.
+// Images on disk: PNG (stb) and JPEG (libjpeg-turbo) in, PNG (and JPEG previews) out. In memory
+// images are (H,W,C) float32 in [0,1] (DESIGN.md §3); label masks are (H,W) uint8 label ids. Every
+// reader error is a dama::Error naming the file; every writer is atomic.
 #include <ATen/core/Tensor.h>
 
 #include <filesystem>
@@ -9,8 +9,8 @@
 
 namespace dama::io {
 
-// 8- or 16-bit PNG, JPEG (and the other formats stb decodes) → (H,W,C) float32 in [0,1],
-// C = the file's channel count, 1..4 (grey, grey+alpha, RGB, RGBA).
+// 8- or 16-bit PNG or 8-bit JPEG → (H,W,C) float32 in [0,1], C = the file's channel count,
+// 1..4 (grey, grey+alpha, RGB, RGBA). Any other format is an error.
 at::Tensor read_image(const std::filesystem::path& path);
 // The same from the file's bytes in memory (an embedded texture); errors name `source`.
 at::Tensor decode_image(const std::string& bytes, const std::string& source);
