@@ -188,6 +188,12 @@ TEST(ImageCorrupt, MissingEmptyGarbageTruncatedNamed) {
   EXPECT_DAMA_ERROR(io::read_image(dir / "lying.png"), "lying.png");
   EXPECT_DAMA_ERROR(io::read_image(dir / "lying.png"), "more than the file holds");
   EXPECT_DAMA_ERROR(io::read_label_png(dir / "lying.png"), "more than the file holds");
+  // … also when the file ends 11 bytes after the chunk's start (length and type, no CRC).
+  test::write_bytes(dir / "short.png", lying.substr(0, lying.find("IDAT") + 7));
+  EXPECT_DAMA_ERROR(io::read_image(dir / "short.png"), "more than the file holds");
+  // Whatever follows IEND is not read.
+  test::write_bytes(dir / "tail.png", bytes + std::string("\xff\xff\xff\xff junk", 9));
+  EXPECT_EQ(io::read_image(dir / "tail.png").size(0), 64);
   // A small file whose header declares 40000 x 40000 pixels is refused before decoding.
   std::string huge = bytes;
   const std::size_t ihdr = huge.find("IHDR") + 4;

@@ -80,12 +80,14 @@ void require_png_chunks_inside(const std::string& bytes, const std::string& sour
   constexpr std::size_t kSignature = 8, kChunkFrame = 12;  // length, type, CRC
   if (bytes.size() < kSignature || bytes.compare(0, kSignature, "\x89PNG\r\n\x1a\n") != 0) return;
   std::size_t at = kSignature;
-  while (at + kChunkFrame <= bytes.size()) {
+  while (at + 4 <= bytes.size()) {  // a length that stb reads, even with the rest of the frame cut
     const auto* p = reinterpret_cast<const unsigned char*>(bytes.data() + at);
     const std::uint64_t length = (std::uint64_t(p[0]) << 24) | (p[1] << 16) | (p[2] << 8) | p[3];
-    require(length <= bytes.size() - at - kChunkFrame, source,
+    const std::size_t left = bytes.size() - at;
+    require(left >= kChunkFrame && length <= left - kChunkFrame, source,
             "PNG chunk '" + bytes.substr(at + 4, 4) + "' at byte " + std::to_string(at) +
                 " declares " + std::to_string(length) + " bytes, more than the file holds");
+    if (bytes.compare(at + 4, 4, "IEND") == 0) return;  // stb reads nothing after it
     at += kChunkFrame + length;
   }
 }
