@@ -7,7 +7,8 @@
 #   scripts/fuzz.sh [SECONDS] [TARGET...]   (default 60 s each, every target)
 #   scripts/fuzz.sh --smoke                 (CI: every target a fixed number of inputs, seed 1,
 #                                            from its seeds alone)
-# Prints per target: seconds, executions, executions/s, crashes; exits 1 if any target crashed.
+# Prints per target: seconds, executions, executions/s, crashes, UndefinedBehaviorSanitizer
+# reports (in dama's code / in system headers); exits 1 on a crash or a report in dama's code.
 set -euo pipefail
 cd "$(dirname "$0")/.."
 all=(npz npy ply_mesh splat_ply obj image body_params amass gltf dataset)
@@ -77,7 +78,8 @@ export DAMA_FUZZ_DATASET="$PWD/$seeds/dataset_folder"
 
 export LSAN_OPTIONS="suppressions=$PWD/fuzz/lsan.supp:print_suppressions=0"
 mkdir -p "$build_dir/crashes" "$build_dir/logs"
-printf '| target | seconds | executions | executions/s | crashes |\n| --- | ---: | ---: | ---: | ---: |\n'
+printf '| target | seconds | executions | executions/s | crashes | UB reports: dama / system headers |\n'
+printf '| --- | ---: | ---: | ---: | ---: | ---: |\n'
 failed=0
 for t in "${targets[@]}"; do
   if [ "$smoke" = 1 ]; then
@@ -99,9 +101,13 @@ for t in "${targets[@]}"; do
   took=$((SECONDS - start))
   crashes=$(($(find "$build_dir/crashes" -name "$t-*" | wc -l) - before))
   execs=$(sed -n 's/^stat::number_of_executed_units: *//p' "$log" | tail -1)
-  printf '| %s | %s | %s | %s | %s |\n' "$t" "$took" "${execs:-0}" \
-    "$(( ${execs:-0} / (took > 0 ? took : 1) ))" "$crashes"
-  if [ "$rc" -ne 0 ] || [ "$crashes" -gt 0 ]; then
+  # UndefinedBehaviorSanitizer reports and goes on: undefined behaviour in dama's code is a
+  # finding; in a system header (stb) it is counted and left to its authors.
+  ub_ours=$(grep 'runtime error:' "$log" | grep -vc '^/usr/include/' || true)
+  ub_system=$(grep 'runtime error:' "$log" | grep -c '^/usr/include/' || true)
+  printf '| %s | %s | %s | %s | %s | %s / %s |\n' "$t" "$took" "${execs:-0}" \
+    "$(( ${execs:-0} / (took > 0 ? took : 1) ))" "$crashes" "$ub_ours" "$ub_system"
+  if [ "$rc" -ne 0 ] || [ "$crashes" -gt 0 ] || [ "$ub_ours" -gt 0 ]; then
     failed=1
     echo "fuzz: $t failed (exit $rc); see $log" >&2
   fi
