@@ -206,6 +206,8 @@ TEST(ImageCorrupt, MissingEmptyGarbageTruncatedNamed) {
                                                  "\xff\xc0\x00\x11\x08\x20\x18\x2c\x18\x03",
                                                  22));
   EXPECT_DAMA_ERROR(io::read_image(dir / "tga.png"), "not of any known type");
+  EXPECT_DAMA_ERROR(io::read_image_info(dir / "tga.png"), "not of any known type");
+  EXPECT_DAMA_ERROR(io::read_label_png(dir / "tga.png"), "not of any known type");
 
   io::write_label_png(dir / "m.png", at::zeros({64, 64}, at::kByte));
   const std::string mask = read_file(dir / "m.png");

@@ -178,8 +178,8 @@ at::Tensor read_label_png(const fs::path& path) {
   require_png_chunks_inside(bytes, path.string());
   require_plausible_size(data, len, path.string());
   int w = 0, h = 0, c = 0;
-  require(stbi_info_from_memory(data, len, &w, &h, &c) != 0, path.string(),
-          failure("cannot decode label image"));
+  const bool known = stbi_info_from_memory(data, len, &w, &h, &c) != 0;  // before failure() reads
+  require(known, path.string(), failure("cannot decode label image"));
   require(!stbi_is_16_bit_from_memory(data, len), path.string(),
           "label mask must be an 8-bit PNG, this one is 16-bit");
   require(c == 1, path.string(),
@@ -213,8 +213,8 @@ ImageInfo read_image_info(const fs::path& path) {
   const int len = checked_size(bytes, path.string());
   const auto* data = reinterpret_cast<const stbi_uc*>(bytes.data());
   ImageInfo info;
-  require(stbi_info_from_memory(data, len, &info.width, &info.height, &info.channels) != 0,
-          path.string(), failure("cannot read image header"));
+  const bool known = stbi_info_from_memory(data, len, &info.width, &info.height, &info.channels);
+  require(known, path.string(), failure("cannot read image header"));
   info.is_16_bit = stbi_is_16_bit_from_memory(data, len) != 0;
   return info;
 }
