@@ -455,7 +455,9 @@ TEST(SynthDataset, PassesValidationAndHoldsTheGroundTruth) {
   for (std::size_t v = 0; v < ds.views.size(); ++v) {
     upper_pixels += (ds.load_mask(static_cast<int>(v)) == kUpper).sum().item<int64_t>();
   }
-  if (upper_pixels == 0) EXPECT_EQ(seen_upper.vertices.size(0), 0);
+  if (upper_pixels == 0) {
+    EXPECT_EQ(seen_upper.vertices.size(0), 0);
+  }
   EXPECT_GT(seen_outer.vertices.size(0), 200);
   EXPECT_LT(seen_upper.vertices.size(0), seen_outer.vertices.size(0) / 10);
   EXPECT_LT(seen_outer.vertices.size(0), 2000);
