@@ -145,7 +145,33 @@ TEST(ImportPlacement, ZUpCentimetresBecomeYUpMetresOnTheFloor) {
   SubjectMesh giant = subject_of({p});
   EXPECT_DAMA_ERROR(place_subject(giant, {"y", 0}), "cannot tell the units");
   SubjectMesh bad = subject_of({p});
-  EXPECT_DAMA_ERROR(place_subject(bad, {"x", 0}), "--up");
+  EXPECT_DAMA_ERROR(place_subject(bad, {"w", 0}), "--up");
+  SubjectMesh unsigned_axis = subject_of({p});
+  EXPECT_DAMA_ERROR(place_subject(unsigned_axis, {"-", 0}), "must be one of x, y, z, -x, -y, -z");
+}
+
+TEST(ImportPlacement, EverySignedUpAxisTurnsToYUpByAProperRotation) {
+  // A 1.7 m tall triangle along each file axis: its apex must end on top, and the turn must keep
+  // handedness (a normal computed from the turned vertices equals the turned normal).
+  const std::vector<std::pair<std::string, std::vector<float>>> axes = {
+      {"x", {1, 0, 0}},   {"+x", {1, 0, 0}}, {"-x", {-1, 0, 0}}, {"y", {0, 1, 0}},
+      {"-y", {0, -1, 0}}, {"z", {0, 0, 1}},  {"-z", {0, 0, -1}}};
+  for (const auto& [up, dir] : axes) {
+    const at::Tensor u = torch::tensor(dir);
+    const at::Tensor side = at::roll(u, 1).abs();  // any axis other than up's
+    Part p = named_part("body", "", "", 1);
+    p.vertices = at::stack({side * 0.1f, side * -0.1f, u * 1.7f}).contiguous();
+    const at::Tensor e1 = p.vertices[1] - p.vertices[0], e2 = p.vertices[2] - p.vertices[0];
+    p.normals = at::linalg_cross(e1, e2).unsqueeze(0).expand({3, 3}).contiguous();
+    SubjectMesh s = subject_of({p});
+    const Placement pl = place_subject(s, {up, 1});
+    const at::Tensor v = s.parts[0].vertices;
+    EXPECT_NEAR(pl.height_m, 1.7, 1e-6) << up;
+    EXPECT_EQ(v.select(1, 1).argmax().item<int64_t>(), 2) << up;
+    EXPECT_NEAR(v[2][1].item<float>(), 1.7f, 1e-6) << up;
+    const at::Tensor n = at::linalg_cross(v[1] - v[0], v[2] - v[0]);
+    EXPECT_TRUE(at::allclose(n, s.parts[0].normals[0], 1e-5, 1e-6)) << up;
+  }
 }
 
 TEST(ImportMesh, ObjTexturesKeepTheirOrientationAndAMissingTextureFallsBackToTheBaseColour) {

@@ -53,7 +53,7 @@ void setup(CLI::App& app) {
                  "a given body fit (.npz/.json, in the mesh's frame) to start from");
   app.add_option("--fit-iterations", i.fit.iterations, "body fit iterations (default 300)")
       ->check(CLI::Range(0, 100000));
-  app.add_option("--up", i.placement.up, "the file's up axis: y (default) or z");
+  app.add_option("--up", i.placement.up, "the file's up axis: y (default), z, x, -y, -z or -x");
   app.add_option("--scale", i.placement.scale,
                  "metres per file unit (default: from the subject's height)")
       ->check(dama::cli::finite_in(1e-6, 1e6));

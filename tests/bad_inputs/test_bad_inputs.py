@@ -355,7 +355,7 @@ CASES = [
     ("import face labels wrong count", lambda c: ((c.dir / "l.npy").write_bytes(npy(np.ones(7, np.uint8))), imp(c, OBJ_BODY, "--parts", c.dir / "l.npy"))[1], "7 labels for 4 faces"),
     ("import face label unknown", lambda c: ((c.dir / "l.npy").write_bytes(npy(np.array([1, 1, 9, 1], np.uint8))), imp(c, OBJ_BODY, "--parts", c.dir / "l.npy"))[1], "face 2 has label 9"),
     ("import units unknown", lambda c: imp(c, OBJ_BODY.replace("1.7", "5")), "cannot tell the units"),
-    ("import up axis x", lambda c: imp(c, OBJ_BODY, "--up", "x"), "--up"),
+    ("import unknown up axis", lambda c: imp(c, OBJ_BODY, "--up", "w"), "--up"),
     ("import unknown body model", lambda c: imp(c, OBJ_BODY, "--body", "smpl"), "--body"),
     ("import smplx without model path", lambda c: imp(c, OBJ_BODY, "--body", "smplx"), "--model-path"),
     ("import scale NaN", lambda c: imp(c, OBJ_BODY, "--scale", "nan"), "--scale"),

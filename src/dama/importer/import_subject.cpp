@@ -202,7 +202,8 @@ ImportReport import_into(const ImportOptions& o, const fs::path& out) {
     given->validate(o.body_params.string());
     // The given fit is in the file's frame: move it as the mesh moved (z-up turns are not
     // supported for a given fit, since they would rotate the body about its pelvis).
-    require(o.placement.up == "y", "--body-params", "a given body fit needs a y-up mesh (--up y)");
+    require(o.placement.up == "y" || o.placement.up == "+y", "--body-params",
+            "a given body fit needs a y-up mesh (--up y)");
     require(std::abs(report.placement.scale - 1) < 1e-9, "--body-params",
             "a given body fit needs a mesh in metres (the body cannot be scaled)");
     given->transl = given->transl + report.placement.translation.to(at::kFloat);

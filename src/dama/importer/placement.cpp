@@ -3,7 +3,9 @@
 #include <ATen/ATen.h>
 
 #include <cmath>
+#include <map>
 #include <sstream>
+#include <vector>
 
 #include "dama/core/error.h"
 
@@ -30,18 +32,27 @@ bool units_from_height(double height, double* scale, std::string* reason) {
   return false;
 }
 
+// The proper rotation that takes the file's up axis to +y (rows: the new x, y, z in old ones).
+at::Tensor rotation_to_y_up(const std::string& up) {
+  static const std::map<std::string, std::vector<double>> rotations = {
+      {"x", {0, -1, 0, 1, 0, 0, 0, 0, 1}}, {"-x", {0, 1, 0, -1, 0, 0, 0, 0, 1}},
+      {"y", {1, 0, 0, 0, 1, 0, 0, 0, 1}},  {"-y", {1, 0, 0, 0, -1, 0, 0, 0, -1}},
+      {"z", {1, 0, 0, 0, 0, 1, 0, -1, 0}}, {"-z", {1, 0, 0, 0, 0, -1, 0, 1, 0}}};
+  const auto it = rotations.find(!up.empty() && up[0] == '+' ? up.substr(1) : up);
+  require(it != rotations.end(), "--up", "must be one of x, y, z, -x, -y, -z, got '" + up + "'");
+  return at::tensor(it->second, at::kDouble).view({3, 3}).to(at::kFloat);
+}
+
 }  // namespace
 
 Placement place_subject(SubjectMesh& subject, const PlacementOptions& o) {
   const std::string source = subject.source.string();
-  require(o.up == "y" || o.up == "z", "--up", "must be y or z, got '" + o.up + "'");
+  const at::Tensor rotation = rotation_to_y_up(o.up);  // (3,3) float32
   require(std::isfinite(o.scale) && o.scale >= 0, "--scale", "must be a positive number");
   Placement p;
   p.up = o.up;
-  // z up → y up: (x, y, z) ↦ (x, z, −y), a rotation about x.
-  auto turn = [&](at::Tensor& t) {
-    if (!t.defined() || o.up == "y") return;
-    t = at::stack({t.select(1, 0), t.select(1, 2), -t.select(1, 1)}, 1).contiguous();
+  auto turn = [&](at::Tensor& t) {  // (N,3) float32
+    if (t.defined()) t = t.matmul(rotation.t()).contiguous();
   };
   at::Tensor lo, hi;
   for (Part& part : subject.parts) {

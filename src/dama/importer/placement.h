@@ -10,7 +10,7 @@
 namespace dama::importer {
 
 struct PlacementOptions {
-  std::string up = "y";  // the file's up axis: "y" or "z" (z-up files are turned to y-up)
+  std::string up = "y";  // the file's up axis: x, y, z, -x, -y or -z (turned to +y)
   double scale = 0;      // metres per file unit; 0: from the subject's height (m, cm or mm)
 };
 
