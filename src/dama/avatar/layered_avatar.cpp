@@ -262,6 +262,15 @@ std::int64_t keep_clear_of_the_body(LayeredAvatar& avatar, const model::PosedRig
   return total;
 }
 
+std::int64_t drop_gaussians_inside_the_body(LayeredAvatar& avatar, const model::PosedRig& posed) {
+  std::int64_t dropped = 0;
+  for (auto& l : avatar.layers) {
+    dropped += model::drop_inside_the_body(l.gaussians, posed.surface, posed.coarse_vertices,
+                                           posed.coarse_faces);
+  }
+  return dropped;
+}
+
 AvatarSplats avatar_splats(const LayeredAvatar& avatar, const model::AnchorSurface& surface,
                            const std::vector<int>& which) {
   std::vector<int> layers = which;

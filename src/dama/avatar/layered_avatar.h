@@ -84,6 +84,11 @@ void restack(LayeredAvatar& avatar, const model::AnchorSurface& surface, double 
 std::int64_t keep_clear_of_the_body(LayeredAvatar& avatar, const model::PosedRig& posed,
                                     int rounds = 4);
 
+// Removes, from every layer, the Gaussians still inside the posed body after
+// keep_clear_of_the_body: those anchored where the body folds into itself (model::
+// drop_inside_the_body). No other Gaussian moves. Returns how many. In place.
+std::int64_t drop_gaussians_inside_the_body(LayeredAvatar& avatar, const model::PosedRig& posed);
+
 // Every layer's world splats concatenated in stacking order; layer_of: (N) int64 layer index.
 struct AvatarSplats {
   model::GaussianGeometry geometry;

@@ -59,6 +59,8 @@ ComposeReport restack_and_refine(avatar::LayeredAvatar& avatar, const model::Bod
   // Restacking raises layers (by the gap, or onto a thicker layer below): keep them out of other
   // body parts as reconstruction does.
   avatar::keep_clear_of_the_body(avatar, posed);
+  if (const std::int64_t dropped = avatar::drop_gaussians_inside_the_body(avatar, posed))
+    log_warn("removed ", dropped, " Gaussians anchored where the body folds into itself");
   report.check = eval::check_pose(avatar, rig, posed);
   return report;
 }

@@ -76,6 +76,24 @@ at::Tensor offsets(const AnchoredGaussians& g, const AnchorSurface& s) {
   return {};
 }
 
+AnchoredGaussians select_gaussians(const AnchoredGaussians& g, const at::Tensor& idx) {
+  AnchoredGaussians out;
+  out.mean_param = g.mean_param;
+  auto pick = [&](const at::Tensor& t) {
+    return t.defined() ? t.detach().index_select(0, idx).clone() : t;
+  };
+  out.face_id = pick(g.face_id);
+  out.bary_logits = pick(g.bary_logits);
+  out.offset_raw = pick(g.offset_raw);
+  out.offset_base = pick(g.offset_base);
+  out.local_xyz = pick(g.local_xyz);
+  out.rot_rel = pick(g.rot_rel);
+  out.log_scale = pick(g.log_scale);
+  out.opacity_logit = pick(g.opacity_logit);
+  out.features = pick(g.features);
+  return out;
+}
+
 at::Tensor surface_points(const AnchoredGaussians& g, const AnchorSurface& s) {
   return weighted_corners(g, s, s.vertices);
 }

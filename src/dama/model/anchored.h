@@ -54,6 +54,9 @@ struct GaussianGeometry {
   at::Tensor opacities;  // (N)
 };
 
+// The Gaussians at idx ((K) int64), every tensor copied and detached.
+AnchoredGaussians select_gaussians(const AnchoredGaussians& g, const at::Tensor& idx);
+
 at::Tensor barycentrics(const AnchoredGaussians& g);                            // (N,3)
 at::Tensor offsets(const AnchoredGaussians& g, const AnchorSurface& surface);   // (N) total δ
 at::Tensor surface_points(const AnchoredGaussians& g, const AnchorSurface& s);  // (N,3) Σ b v

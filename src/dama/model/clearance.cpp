@@ -42,6 +42,17 @@ std::int64_t lower_into_clearance(AnchoredGaussians& g, const AnchorSurface& s,
   return lowered;
 }
 
+std::int64_t drop_inside_the_body(AnchoredGaussians& g, const AnchorSurface& s,
+                                  const at::Tensor& coarse_vertices, const at::Tensor& coarse_faces,
+                                  double margin) {
+  at::NoGradGuard no_grad;
+  if (g.size() == 0 || g.mean_param != MeanParam::kPositive) return 0;
+  const auto inside = body_clearance(means(g, s), coarse_vertices, coarse_faces) < margin;
+  const std::int64_t dropped = inside.sum().item<std::int64_t>();
+  if (dropped > 0) g = select_gaussians(g, at::logical_not(inside).nonzero().view(-1));
+  return dropped;
+}
+
 std::int64_t halve_offsets_on_faces(AnchoredGaussians& g, const at::Tensor& faces) {
   at::NoGradGuard no_grad;
   if (g.size() == 0 || g.mean_param != MeanParam::kPositive) return 0;

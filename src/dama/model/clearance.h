@@ -26,6 +26,14 @@ std::int64_t lower_into_clearance(AnchoredGaussians& g, const AnchorSurface& sur
                                   const at::Tensor& coarse_vertices, const at::Tensor& coarse_faces,
                                   double margin = kClearanceMargin, int rounds = 12);
 
+// Positive offsets: removes the Gaussians whose clearance is below `margin` (call it after
+// lower_into_clearance, when only those whose anchor point itself lies inside another body part
+// are left: a fold of the posed body that presses two surfaces into each other, such as the
+// crotch of a fit whose thighs overlap; no positive offset lifts them out). Returns how many.
+std::int64_t drop_inside_the_body(AnchoredGaussians& g, const AnchorSurface& surface,
+                                  const at::Tensor& coarse_vertices, const at::Tensor& coarse_faces,
+                                  double margin = kClearanceMargin);
+
 // Positive offsets: halves the free part of the offset (softplus(raw)) of every Gaussian anchored
 // on a face where `faces` ((F) bool over anchor faces) is true. Returns how many. In place.
 std::int64_t halve_offsets_on_faces(AnchoredGaussians& g, const at::Tensor& faces);

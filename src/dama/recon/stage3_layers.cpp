@@ -22,24 +22,6 @@
 namespace dama::recon {
 namespace {
 
-model::AnchoredGaussians select(const model::AnchoredGaussians& g, const at::Tensor& idx) {
-  model::AnchoredGaussians out;
-  out.mean_param = g.mean_param;
-  auto pick = [&](const at::Tensor& t) {
-    return t.defined() ? t.detach().index_select(0, idx).clone() : t;
-  };
-  out.face_id = pick(g.face_id);
-  out.bary_logits = pick(g.bary_logits);
-  out.offset_raw = pick(g.offset_raw);
-  out.offset_base = pick(g.offset_base);
-  out.local_xyz = pick(g.local_xyz);
-  out.rot_rel = pick(g.rot_rel);
-  out.log_scale = pick(g.log_scale);
-  out.opacity_logit = pick(g.opacity_logit);
-  out.features = pick(g.features);
-  return out;
-}
-
 model::AnchoredGaussians concat(const model::AnchoredGaussians& a,
                                 const model::AnchoredGaussians& b) {
   model::AnchoredGaussians out = a;
@@ -62,7 +44,7 @@ model::AnchoredGaussians concat(const model::AnchoredGaussians& a,
 // distinct barycentric positions (scales shrunk so the copies tile the face), grey colour.
 model::AnchoredGaussians seed_layer(const LiftedLabels& lifted, const model::AnchorSurface& surface,
                                     const at::Tensor& faces, int copies) {
-  auto g = select(lifted.gaussians, faces.repeat_interleave(copies));
+  auto g = model::select_gaussians(lifted.gaussians, faces.repeat_interleave(copies));
   if (copies > 1) {
     const auto b = model::copy_barycentrics(copies).repeat({faces.size(0), 1});
     if (g.mean_param == model::MeanParam::kFree) {
@@ -448,6 +430,11 @@ avatar::LayeredAvatar fit_layers(const StageContext& ctx, const Stage3Config& co
   const std::int64_t lowered = avatar::keep_clear_of_the_body(out, final_body);
   if (lowered > 0)
     log_info("stage 3: lowered ", lowered, " Gaussians that reached into another body part");
+  const std::int64_t dropped = avatar::drop_gaussians_inside_the_body(out, final_body);
+  if (dropped > 0)
+    log_warn("stage 3: removed ", dropped,
+             " Gaussians anchored inside the body, where the fitted body folds into itself (no "
+             "offset lifts them out; check the fit there)");
   return out;
 }
 
