@@ -60,14 +60,16 @@ std::vector<geometry::Camera> cameras(int count, int res) {
   return out;
 }
 
-// The body's lower half as skin and the garment cap, rendered with their labels.
-recon::TrainingData render_scene(const model::PosedRig& rig, const geometry::TriMesh& cap) {
+// The body's lower half as skin (a sphere of skin_radius) and the garment cap, rendered with
+// their labels.
+recon::TrainingData render_scene(const model::PosedRig& rig, const geometry::TriMesh& cap,
+                                 double skin_radius) {
   const auto& s = rig.surface;
   const auto lower = (s.face_centres.select(1, 1) <= 0).nonzero().view(-1);
   const auto skin_faces = s.faces.index_select(0, lower);
   render::MeshRenderInput mesh;
   const auto nv = s.vertices.size(0);
-  mesh.vertices = torch::cat({s.vertices, cap.vertices});
+  mesh.vertices = torch::cat({s.vertices * (skin_radius / kBodyRadius), cap.vertices});
   mesh.faces = torch::cat({skin_faces, cap.faces + nv});
   // Skin in one colour, the garment in stripes (something for the colours to fit).
   const auto y = cap.vertices.select(1, 1);
@@ -92,13 +94,14 @@ recon::TrainingData render_scene(const model::PosedRig& rig, const geometry::Tri
 struct Fit {
   avatar::LayeredAvatar avatar;
   double garment_median_mm = 0;
-  double train_l1 = 0;  // mean |render − image| over the training views
+  double skin_median_mm = 0;  // offset error of the skin below the equator
+  double train_l1 = 0;        // mean |render − image| over the training views
 };
 
-Fit fit(const recon::Stage3Config& cfg) {
+Fit fit(const recon::Stage3Config& cfg, double skin_radius = kBodyRadius) {
   const model::PosedRig rig = sphere_rig();
   const auto cap = garment_cap();
-  const recon::TrainingData data = render_scene(rig, cap);
+  const recon::TrainingData data = render_scene(rig, cap, skin_radius);
   test::TempDir dir("dama_stage3");
   const recon::Checkpointer checkpoints(dir.path(), false);
   recon::StageContext ctx;
@@ -121,6 +124,12 @@ Fit fit(const recon::Stage3Config& cfg) {
   const auto e = eval::offset_error(out.avatar.layers[upper].gaussians, rig.surface, truth);
   EXPECT_GT(e.measured, e.gaussians * 9 / 10);
   out.garment_median_mm = e.median_abs_mm;
+  const auto lower = (rig.surface.face_centres.select(1, 1) <= 0).nonzero().view(-1);
+  const geometry::MeshDistance skin_truth(rig.surface.vertices * (skin_radius / kBodyRadius),
+                                          rig.surface.faces.index_select(0, lower));
+  const auto es = eval::offset_error(out.avatar.layers[out.avatar.find("skin")].gaussians,
+                                     rig.surface, skin_truth);
+  out.skin_median_mm = es.median_abs_mm;
   for (const auto& v : data.train) {
     const auto r = avatar::render_avatar(out.avatar, rig.surface, v.camera);
     out.train_l1 += (r.rgb - v.rgb).abs().mean().item<double>() / data.train.size();
@@ -179,9 +188,23 @@ TEST(Stage3, WithoutTheRecipeTheGarmentStaysOnTheBodyAndRemovingItLeavesAHole) {
   EXPECT_GT(holes_without(f.avatar, "upper"), 1000);
 }
 
+TEST(Stage3, WithSkinFromHullASkinStandingOffTheBodyIsReached) {
+  // A fitted body 12 mm inside the subject's skin: the skin layer reaches it only when it too
+  // starts at the visual hull.
+  recon::Stage3Config cfg = recon::preset_config("test").stage3;
+  const double skin_radius = kBodyRadius + 0.012;
+  const Fit on_body = fit(cfg, skin_radius);
+  cfg.skin_from_hull = true;
+  const Fit from_hull = fit(cfg, skin_radius);
+  std::printf("skin offset error median: from the body %.2f mm, from the hull %.2f mm\n",
+              on_body.skin_median_mm, from_hull.skin_median_mm);
+  EXPECT_GE(on_body.skin_median_mm, 8.0);
+  EXPECT_LE(from_hull.skin_median_mm, 3.0);
+}
+
 TEST(VisualHull, NormalRaysLeaveTheHullAtTheGarment) {
   const model::PosedRig rig = sphere_rig();
-  const recon::TrainingData data = render_scene(rig, garment_cap());
+  const recon::TrainingData data = render_scene(rig, garment_cap(), kBodyRadius);
   const auto& s = rig.surface;
   const geometry::MeshDistance body(s.vertices, s.faces);
   const auto upper = (s.face_centres.select(1, 1) > 0.05).nonzero().view(-1);

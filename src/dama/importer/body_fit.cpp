@@ -248,7 +248,7 @@ BodyFitReport fit_body(const body::BodyModel& model, const at::Tensor& vertices,
   const body::BodyParams like = start ? *start : body::BodyParams();
   report.params = best.params(like);
 
-  // Quality: skin distances to the fitted surface, body vertices outside the clothing.
+  // Quality: skin distances to the fitted surface, body vertices outside the clothing or skin.
   at::NoGradGuard no_grad;
   const body::PosedBody posed = best.pose(model);
   const at::Tensor bv = posed.vertices.squeeze(0);
@@ -261,10 +261,12 @@ BodyFitReport fit_body(const body::BodyModel& model, const at::Tensor& vertices,
   const geometry::ClosestPoints cp = target.surface.closest_points(bv);
   const at::Tensor label = target.face_labels.index_select(0, cp.faces);
   const at::Tensor h = ((bv - cp.points) * target.face_normals.index_select(0, cp.faces)).sum(1);
-  const at::Tensor under = label != kSkin;
-  const int64_t n_under = under.sum().item<int64_t>();
-  report.outside_percent =
-      n_under == 0 ? 0 : 100.0 * (under & (h > 0.002)).sum().item<double>() / n_under;
+  const auto percent_outside = [&](const at::Tensor& which) {
+    const int64_t n = which.sum().item<int64_t>();
+    return n == 0 ? 0.0 : 100.0 * (which & (h > 0.002)).sum().item<double>() / n;
+  };
+  report.outside_percent = percent_outside(label != kSkin);
+  report.outside_skin_percent = percent_outside(label == kSkin);
   report.seconds = seconds_since(t0);
   std::string why;
   if (target.skin_points.size(0) == 0) why += "no skin part to fit to; ";

@@ -36,7 +36,8 @@ struct BodyFitReport {
   std::string start;        // the chosen start, e.g. "A-pose arms, yaw 3.1°"
   double skin_mean_mm = 0;  // subject skin → fitted body surface
   double skin_p95_mm = 0;
-  double outside_percent = 0;  // body vertices under clothing lying outside it by > 2 mm
+  double outside_percent = 0;       // body vertices under clothing lying outside it by > 2 mm
+  double outside_skin_percent = 0;  // body vertices under skin lying outside it by > 2 mm
   double loss = 0;
   int iterations = 0;
   double seconds = 0;

@@ -143,6 +143,7 @@ Json fit_json(const BodyFitReport& f) {
           {"skin_to_body_mean_mm", f.skin_mean_mm},
           {"skin_to_body_p95_mm", f.skin_p95_mm},
           {"body_outside_clothing_percent", f.outside_percent},
+          {"body_outside_skin_percent", f.outside_skin_percent},
           {"loss", f.loss},
           {"iterations", f.iterations},
           {"seconds", f.seconds},
@@ -214,7 +215,8 @@ ImportReport import_into(const ImportOptions& o, const fs::path& out) {
   const std::string fit_line =
       "import: body fit (" + f.start + "): skin " + std::to_string(f.skin_mean_mm) + " mm mean, " +
       std::to_string(f.skin_p95_mm) + " mm p95; " + std::to_string(f.outside_percent) +
-      " % of the clothed body outside its clothing: " + f.verdict;
+      " % of the clothed body outside its clothing, " + std::to_string(f.outside_skin_percent) +
+      " % of the rest outside its skin: " + f.verdict;
   if (f.poor) {
     log_warn(fit_line);
   } else {

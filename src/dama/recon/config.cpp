@@ -19,10 +19,11 @@ NLOHMANN_DEFINE_TYPE_NON_INTRUSIVE_WITH_DEFAULT(
     Stage3Config, iterations_per_layer, joint_iterations, copies_garment, copies_skin, lambda_color,
     lambda_mask, lambda_aniso, lambda_thin, thin_scale, thin_scale_min_pixels, thin_scale_cap,
     lambda_normal, lambda_distance, lambda_rotation, lr_position, lr_color, lr_scale, lr_rotation,
-    lr_opacity, decay_position, init_offsets_from_hull, hull_fraction, hull_max_height,
-    init_color_from_images, skin_under_garments, distance_on_surface, hair_priors, joint_rotations,
-    joint_colors, joint_scales, optimise_opacity, initial_opacity, joint_body, joint_body_lr_pose,
-    joint_body_lr_translation, joint_body_lambda_pose, joint_body_lambda_translation)
+    lr_opacity, decay_position, init_offsets_from_hull, skin_from_hull, hull_fraction,
+    hull_max_height, init_color_from_images, skin_under_garments, distance_on_surface, hair_priors,
+    joint_rotations, joint_colors, joint_scales, optimise_opacity, initial_opacity, joint_body,
+    joint_body_lr_pose, joint_body_lr_translation, joint_body_lambda_pose,
+    joint_body_lambda_translation)
 NLOHMANN_DEFINE_TYPE_NON_INTRUSIVE_WITH_DEFAULT(ReconConfig, preset, seed, resolution, subdivide,
                                                 builtin_faces, mean_param, method, checkpoint_every,
                                                 stage1, stage2, stage3)

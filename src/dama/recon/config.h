@@ -77,6 +77,7 @@ struct Stage3Config {  // per-layer geometry + appearance, then joint refinement
   // The recipe (each a switch for the ablation; REFERENCE.md §G for the authors' choices).
   bool decay_position = false;  // decay the position rates to 1e-3 within each step (authors: no)
   bool init_offsets_from_hull = true;  // garments and hair start at the training masks' visual hull
+  bool skin_from_hull = false;         // … and the skin too (a fitted body under a real skin)
   double hull_fraction = 1.0;          // … at this fraction of the hull height
   double hull_max_height = 0.08;       // m, longest normal ray examined
   bool init_color_from_images = true;  // colours start at the label's mean training colour

@@ -381,7 +381,7 @@ avatar::LayeredAvatar fit_layers(const StageContext& ctx, const Stage3Config& co
   if (cfg.init_offsets_from_hull) {
     std::vector<model::AnchoredGaussians*> lifted_layers;
     for (auto& l : layers) {
-      if (l.label != kSkin) lifted_layers.push_back(&l.g);
+      if (l.label != kSkin || cfg.skin_from_hull) lifted_layers.push_back(&l.g);
     }
     start_at_hull(ctx, cfg, lifted_layers);
   }
