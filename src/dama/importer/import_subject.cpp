@@ -216,7 +216,7 @@ ImportReport import_into(const ImportOptions& o, const fs::path& out) {
       "import: body fit (" + f.start + "): skin " + std::to_string(f.skin_mean_mm) + " mm mean, " +
       std::to_string(f.skin_p95_mm) + " mm p95; " + std::to_string(f.outside_percent) +
       " % of the clothed body outside its clothing, " + std::to_string(f.outside_skin_percent) +
-      " % of the rest outside its skin: " + f.verdict;
+      " % of the body under skin outside it: " + f.verdict;
   if (f.poor) {
     log_warn(fit_line);
   } else {
