@@ -2,7 +2,8 @@
 # Builds the libFuzzer targets of fuzz/ (clang-14, -fsanitize=fuzzer,address,undefined, in
 # build-fuzz/, apart from the normal build) and runs each for SECONDS from a seed corpus of files
 # written by dama's own writers (a tiny `dama synth` dataset, a `test`-preset avatar and its
-# skinned garment GLB, a body OBJ, a JPEG montage, an AMASS motion). Corpora grow in build-fuzz/corpus/<target>/;
+# skinned garment GLB, a body OBJ, a JPEG montage, an AMASS motion) and the inputs it found before
+# (tests/bad_inputs/fuzz_regressions/). Corpora grow in build-fuzz/corpus/<target>/;
 # a crashing input is kept as build-fuzz/crashes/<target>-crash-<sha1>.
 #   scripts/fuzz.sh [SECONDS] [TARGET...]   (default 60 s each, every target)
 #   scripts/fuzz.sh --smoke                 (CI: every target a fixed number of inputs, seed 1,
@@ -76,6 +77,22 @@ PY
 fi
 export DAMA_FUZZ_DATASET="$PWD/$seeds/dataset_folder"
 
+# Every input a fuzzer has found (the catalogue's tests/bad_inputs/fuzz_regressions/) seeds the
+# target that found it again, so each run also re-reads every past finding.
+regressions="$build_dir/regressions"
+rm -rf "$regressions"
+/usr/bin/python3 - tests/bad_inputs/fuzz_regressions "$regressions" "${all[@]}" << 'PY'
+import json, os, shutil, sys
+src, dst, targets = sys.argv[1], sys.argv[2], sys.argv[3:]
+for t in targets:
+    os.makedirs(os.path.join(dst, t))
+for case in json.load(open(os.path.join(src, "cases.json"))):
+    target = case["found"].split(":")[0].split()[-1]
+    if target not in targets:
+        sys.exit(f"fuzz: {case['file']}: found by unknown target '{target}'")
+    shutil.copy(os.path.join(src, case["file"]), os.path.join(dst, target))
+PY
+
 export LSAN_OPTIONS="suppressions=$PWD/fuzz/lsan.supp:print_suppressions=0"
 mkdir -p "$build_dir/crashes" "$build_dir/logs"
 printf '| target | seconds | executions | executions/s | crashes | UB reports: dama / system headers |\n'
@@ -97,7 +114,7 @@ for t in "${targets[@]}"; do
   start=$SECONDS
   "$build_dir/fuzz/fuzz_$t" "${budget[@]}" -rss_limit_mb=2048 -malloc_limit_mb=1024 \
     -timeout=10 -print_final_stats=1 -artifact_prefix="$build_dir/crashes/$t-" \
-    "$corpus" "$seeds/$t" > "$log" 2>&1 || rc=$?
+    "$corpus" "$seeds/$t" "$regressions/$t" > "$log" 2>&1 || rc=$?
   took=$((SECONDS - start))
   crashes=$(($(find "$build_dir/crashes" -name "$t-*" | wc -l) - before))
   execs=$(sed -n 's/^stat::number_of_executed_units: *//p' "$log" | tail -1)

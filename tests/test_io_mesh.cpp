@@ -614,6 +614,36 @@ TEST(PartsGlb, LayoutFollowsTheSpec) {
   EXPECT_EQ(j["samplers"][j["textures"][texture]["sampler"].get<int>()]["magFilter"], 9729);
 }
 
+TEST(PartsGlb, LengthsBeyondTheFileAreRefusedBeforeAssimpAllocatesThem) {
+  test::TempDir dir;
+  io::write_parts_glb(dir / "parts.glb", {colored_box(), textured_quad()});
+  const std::string good = read_file(dir / "parts.glb");
+  const auto with_u32 = [&](std::size_t at, std::uint32_t value) {
+    std::string bytes = good;
+    std::memcpy(&bytes[at], &value, 4);
+    return bytes;
+  };
+  std::uint32_t json_length;
+  std::memcpy(&json_length, good.data() + 12, 4);
+  const std::size_t bin_at = 20 + json_length;
+  const auto path = dir / "bad.glb";
+  const auto read = [&](const std::string& bytes) {
+    write_file_atomic(path, bytes);
+    return io::import_scene(path);
+  };
+  const std::string size = std::to_string(good.size());
+  EXPECT_DAMA_ERROR(read(with_u32(12, 998120596)), "bad.glb");
+  EXPECT_DAMA_ERROR(read(with_u32(12, 998120596)), "JSON chunk ends at byte 998120616");
+  EXPECT_DAMA_ERROR(read(with_u32(bin_at, good.size())), "BIN chunk ends at byte");
+  EXPECT_DAMA_ERROR(
+      read(with_u32(8, good.size() + 1)),
+      "header declares " + std::to_string(good.size() + 1) + " bytes, the file has " + size);
+  EXPECT_DAMA_ERROR(read(good.substr(0, good.size() - 1)), "header declares");
+  // Within the lengths, assimp decides; bytes after the declared length are not read.
+  EXPECT_EQ(read(good + std::string(64, '\xff')).meshes.size(), 2u);
+  EXPECT_EQ(read(good).meshes.size(), 2u);
+}
+
 TEST(PartsGlb, BadInputIsNamedAndWritesNothing) {
   test::TempDir dir;
   const auto path = dir / "bad.glb";

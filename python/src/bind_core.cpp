@@ -309,9 +309,11 @@ void bind_import(py::module_& m) {
                         "scale_reason"_a = r.placement.scale_reason,
                         "height_m"_a = r.placement.height_m, "fit_start"_a = r.fit.start,
                         "fit_skin_mean_mm"_a = r.fit.skin_mean_mm,
-                        "fit_skin_p95_mm"_a = r.fit.skin_p95_mm, "fit_verdict"_a = r.fit.verdict,
-                        "fit_poor"_a = r.fit.poor, "body_params"_a = to_dict(r.fit.params),
-                        "warnings"_a = r.warnings);
+                        "fit_skin_p95_mm"_a = r.fit.skin_p95_mm,
+                        "body_outside_clothing_percent"_a = r.fit.outside_percent,
+                        "body_outside_skin_percent"_a = r.fit.outside_skin_percent,
+                        "fit_verdict"_a = r.fit.verdict, "fit_poor"_a = r.fit.poor,
+                        "body_params"_a = to_dict(r.fit.params), "warnings"_a = r.warnings);
       },
       "Turns a part-labelled clothed mesh into a dataset with a fitted body (dama import)",
       "mesh"_a, "out"_a, "parts"_a = "", "ignore"_a = std::vector<std::string>{},

@@ -48,6 +48,8 @@ def test_import_equals_the_command_line(subject):
             a, b = json.loads(py[name]), json.loads(cli[name])
             a.pop("seconds"), b.pop("seconds")
             assert a == b
+            for key in ("body_outside_clothing_percent", "body_outside_skin_percent"):
+                assert report[key] == pytest.approx(a[key]), key
         else:
             assert py[name] == cli[name], name
     assert len(dama.read_dataset(root / "py").views) == 6

@@ -9,12 +9,18 @@
 #include <assimp/scene.h>
 #include <assimp/Importer.hpp>
 
+#include <array>
 #include <cerrno>
+#include <csignal>
 #include <cstdio>
+#include <fstream>
 
 #include "dama/core/error.h"
 
 namespace fs = std::filesystem;
+
+// Defined by the sanitizer runtimes only (a fuzzing or sanitizer build); null elsewhere.
+extern "C" void __sanitizer_set_death_callback(void (*callback)()) __attribute__((weak));
 
 namespace dama::io {
 namespace {
@@ -53,19 +59,70 @@ ImportedMesh summarise(const aiMesh& m) {
   return out;
 }
 
+// A crash of the probe is the outcome it exists to catch. The handlers it inherited would report it
+// as a finding: a fuzzer's would keep the input as a crash of dama's, a sanitizer's would print it.
+void let_the_probe_die_quietly() {
+  for (const int sig : {SIGSEGV, SIGBUS, SIGFPE, SIGILL, SIGABRT}) std::signal(sig, SIG_DFL);
+  if (__sanitizer_set_death_callback) __sanitizer_set_death_callback(nullptr);
+  const int null = open("/dev/null", O_WRONLY);
+  if (null >= 0) {
+    dup2(null, STDOUT_FILENO);
+    dup2(null, STDERR_FILENO);
+  }
+}
+
+// The little-endian uint32 at `at` of `bytes`.
+std::uint64_t u32_at(const std::array<unsigned char, 20>& bytes, std::size_t at) {
+  return bytes[at] | bytes[at + 1] << 8 | bytes[at + 2] << 16 |
+         static_cast<std::uint64_t>(bytes[at + 3]) << 24;
+}
+
 }  // namespace
 
+void require_glb_lengths_fit(const fs::path& path) {
+  const std::string source = path.string();
+  std::ifstream in(path, std::ios::binary);
+  std::array<unsigned char, 20> head{};
+  in.read(reinterpret_cast<char*>(head.data()), head.size());
+  if (in.gcount() < 12 || std::string(head.begin(), head.begin() + 4) != "glTF") return;
+  std::error_code ec;
+  const std::uint64_t size = fs::file_size(path, ec);
+  if (ec) return;  // the reader names what is wrong with the file
+  const std::uint64_t length = u32_at(head, 8);
+  require(length <= size, source,
+          "binary glTF header declares " + std::to_string(length) + " bytes, the file has " +
+              std::to_string(size) + ": it is truncated or malformed");
+  const auto require_fits = [&](const std::string& what, std::uint64_t end) {
+    require(end <= length, source,
+            "binary glTF " + what + " ends at byte " + std::to_string(end) + ", beyond the " +
+                std::to_string(length) + " bytes of the file: it is truncated or malformed");
+  };
+  if (u32_at(head, 4) == 1) {  // glTF 1.0: one JSON content after a 20-byte header
+    if (in.gcount() == 20) require_fits("content", 20 + u32_at(head, 12));
+    return;
+  }
+  // glTF 2.0: chunks of an 8-byte header (length, type) and their data. assimp reads the first
+  // two (JSON, then BIN), allocating each declared length before reading it.
+  std::uint64_t at = 12;
+  for (const char* chunk : {"JSON chunk", "BIN chunk"}) {
+    if (at + 8 > length) return;
+    in.clear();
+    in.seekg(static_cast<std::streamoff>(at));
+    in.read(reinterpret_cast<char*>(head.data()), 4);
+    if (in.gcount() < 4) return;
+    const std::uint64_t end = at + 8 + u32_at(head, 0);
+    require_fits(chunk, end);
+    at = end;
+  }
+}
+
 void require_assimp_survives(const fs::path& path, unsigned int flags) {
+  require_glb_lengths_fit(path);
   std::fflush(nullptr);  // nothing buffered is written twice by the child
   const pid_t child = fork();
   if (child < 0) return;  // no probe possible: the read itself follows
   if (child == 0) {
-    // What a crashing child prints (a sanitizer's report) is not dama's message.
-    const int null = open("/dev/null", O_WRONLY);
-    if (null >= 0) {
-      dup2(null, STDOUT_FILENO);
-      dup2(null, STDERR_FILENO);
-    }
+    let_the_probe_die_quietly();
     Assimp::Importer importer;
     importer.ReadFile(path.c_str(), flags);
     _exit(0);  // whether assimp read it or refused it: the real read reports that

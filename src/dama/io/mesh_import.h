@@ -31,10 +31,17 @@ struct ImportedScene {
 // file when it is missing or assimp cannot read it.
 ImportedScene import_scene(const std::filesystem::path& path);
 
-// Has assimp read `path` with `flags` (aiPostProcessSteps) once in a child process, and throws
-// dama::Error naming the file when that child crashed: some malformed files crash assimp itself
-// (Debian's 5.2: a glTF skin without inverseBindMatrices, found by fuzzing), and dama reads every
-// mesh file through this first so that such a file is a clear refusal, not a crash of dama.
+// Throws dama::Error naming `path` when it is binary glTF (it starts with "glTF") whose header or
+// first two chunks declare more bytes than the file holds. assimp allocates and zeroes a chunk's
+// declared length before reading it: a 22 KB file declaring a 998 MB JSON chunk (found by
+// fuzzing) cost a gigabyte and seconds before its refusal.
+void require_glb_lengths_fit(const std::filesystem::path& path);
+
+// Checks require_glb_lengths_fit, then has assimp read `path` with `flags` (aiPostProcessSteps)
+// once in a child process, and throws dama::Error naming the file when that child crashed: some
+// malformed files crash assimp itself (Debian's 5.2: a glTF skin without inverseBindMatrices,
+// found by fuzzing), and dama reads every mesh file through this first so that such a file is a
+// clear refusal, not a crash of dama.
 void require_assimp_survives(const std::filesystem::path& path, unsigned int flags);
 
 }  // namespace dama::io
