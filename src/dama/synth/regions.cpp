@@ -23,9 +23,6 @@ bool is_arm(BodyPart p) {
 bool is_leg(BodyPart p) {
   return p == BodyPart::kLeftLeg || p == BodyPart::kRightLeg;
 }
-bool is_trunk(BodyPart p) {
-  return p == BodyPart::kTorso || p == BodyPart::kNeck;
-}
 
 // Skeleton-relative cut heights of one garment.
 struct Cuts {
