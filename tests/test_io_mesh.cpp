@@ -4,10 +4,13 @@
 #include <assimp/postprocess.h>
 #include <assimp/scene.h>
 #include <gtest/gtest.h>
+#include <sys/wait.h>
+#include <unistd.h>
 
 #include <algorithm>
 #include <assimp/Importer.hpp>
 #include <cmath>
+#include <csignal>
 #include <cstring>
 #include <map>
 
@@ -642,6 +645,31 @@ TEST(PartsGlb, LengthsBeyondTheFileAreRefusedBeforeAssimpAllocatesThem) {
   // Within the lengths, assimp decides; bytes after the declared length are not read.
   EXPECT_EQ(read(good + std::string(64, '\xff')).meshes.size(), 2u);
   EXPECT_EQ(read(good).meshes.size(), 2u);
+}
+
+// A probe that reports a crash of its own real child, killed by `signal`.
+template <int signal>
+int probe_killed_by(const std::filesystem::path&, unsigned) {
+  const pid_t child = fork();
+  if (child == 0) {
+    raise(signal);
+    _exit(0);
+  }
+  int status = 0;
+  waitpid(child, &status, 0);
+  return status;
+}
+
+TEST(AssimpProbe, ACrashOfTheInstalledProbeIsARefusalAndNullRestoresTheFork) {
+  test::TempDir dir;
+  io::write_parts_glb(dir / "parts.glb", {colored_box(), textured_quad()});
+  io::set_assimp_probe(probe_killed_by<SIGKILL>);
+  EXPECT_DAMA_ERROR(io::import_scene(dir / "parts.glb"), "parts.glb");
+  EXPECT_DAMA_ERROR(io::import_scene(dir / "parts.glb"),
+                    "the mesh reader (assimp) crashed on this file (signal 9)");
+  io::set_assimp_probe(nullptr);
+  EXPECT_EQ(io::import_scene(dir / "parts.glb").meshes.size(), 2u);
+  EXPECT_EQ(io::probe_assimp_in_a_fork(dir / "parts.glb", aiProcess_Triangulate), 0);
 }
 
 TEST(PartsGlb, BadInputIsNamedAndWritesNothing) {

@@ -77,6 +77,8 @@ std::uint64_t u32_at(const std::array<unsigned char, 20>& bytes, std::size_t at)
          static_cast<std::uint64_t>(bytes[at + 3]) << 24;
 }
 
+AssimpProbe assimp_probe = probe_assimp_in_a_fork;
+
 }  // namespace
 
 void require_glb_lengths_fit(const fs::path& path) {
@@ -116,11 +118,10 @@ void require_glb_lengths_fit(const fs::path& path) {
   }
 }
 
-void require_assimp_survives(const fs::path& path, unsigned int flags) {
-  require_glb_lengths_fit(path);
+int probe_assimp_in_a_fork(const fs::path& path, unsigned int flags) {
   std::fflush(nullptr);  // nothing buffered is written twice by the child
   const pid_t child = fork();
-  if (child < 0) return;  // no probe possible: the read itself follows
+  if (child < 0) return 0;
   if (child == 0) {
     let_the_probe_die_quietly();
     Assimp::Importer importer;
@@ -130,6 +131,16 @@ void require_assimp_survives(const fs::path& path, unsigned int flags) {
   int status = 0;
   while (waitpid(child, &status, 0) < 0 && errno == EINTR) {
   }
+  return status;
+}
+
+void set_assimp_probe(AssimpProbe probe) {
+  assimp_probe = probe ? probe : probe_assimp_in_a_fork;
+}
+
+void require_assimp_survives(const fs::path& path, unsigned int flags) {
+  require_glb_lengths_fit(path);
+  const int status = assimp_probe(path, flags);
   const bool crashed = WIFSIGNALED(status) || (WIFEXITED(status) && WEXITSTATUS(status) != 0);
   require(!crashed, path.string(),
           "the mesh reader (assimp) crashed on this file" +

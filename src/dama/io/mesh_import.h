@@ -44,4 +44,15 @@ void require_glb_lengths_fit(const std::filesystem::path& path);
 // clear refusal, not a crash of dama.
 void require_assimp_survives(const std::filesystem::path& path, unsigned int flags);
 
+// How require_assimp_survives has assimp read `path` with `flags` in another process: returns how
+// that process ended, as a waitpid status (0 when it could not be started: the read itself
+// follows). The default forks this process. A fork copies the forking process's page tables, so a
+// large process that probes many files (the glTF fuzz target, ~300 MB under AddressSanitizer)
+// installs one that asks a small server to fork instead. nullptr restores the default.
+using AssimpProbe = int (*)(const std::filesystem::path& path, unsigned int flags);
+void set_assimp_probe(AssimpProbe probe);
+
+// The default probe: a fork of this process reads `path` and exits.
+int probe_assimp_in_a_fork(const std::filesystem::path& path, unsigned int flags);
+
 }  // namespace dama::io
