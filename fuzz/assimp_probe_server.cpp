@@ -3,7 +3,8 @@
 // copied, the sanitizer's tables locked and touched) cost ~90 % of each input's time.
 // Reads requests "<aiPostProcessSteps flags> <path>" on stdin, one a line; a child reads each path
 // with assimp and exits; answers each with that child's waitpid status, one a line, on stdout.
-// Built without sanitizers, so assimp runs here as under a release dama.
+// Built without sanitizers, so assimp runs here as under a release dama, with the importers of
+// the file's extension only, as dama reads it (dama/io/assimp_importers.h).
 #include <fcntl.h>
 #include <sys/wait.h>
 #include <unistd.h>
@@ -13,6 +14,8 @@
 #include <iostream>
 #include <sstream>
 #include <string>
+
+#include "dama/io/assimp_importers.h"
 
 namespace {
 
@@ -24,6 +27,7 @@ int read_in_a_child(const std::string& path, unsigned flags) {
     dup2(null, STDOUT_FILENO);  // stdout is the answer pipe
     dup2(null, STDERR_FILENO);
     Assimp::Importer importer;
+    dama::io::keep_importers_of(importer, dama::io::assimp_extension(path));
     importer.ReadFile(path, flags);
     _exit(0);
   }

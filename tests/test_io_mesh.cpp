@@ -17,6 +17,7 @@
 #include "dama/core/atomic_write.h"
 #include "dama/core/error.h"
 #include "dama/core/json.h"
+#include "dama/io/assimp_importers.h"
 #include "dama/io/gltf.h"
 #include "dama/io/image.h"
 #include "dama/io/mesh_import.h"
@@ -670,6 +671,33 @@ TEST(AssimpProbe, ACrashOfTheInstalledProbeIsARefusalAndNullRestoresTheFork) {
   io::set_assimp_probe(nullptr);
   EXPECT_EQ(io::import_scene(dir / "parts.glb").meshes.size(), 2u);
   EXPECT_EQ(io::probe_assimp_in_a_fork(dir / "parts.glb", aiProcess_Triangulate), 0);
+}
+
+TEST(AssimpImporters, AFileIsReadOnlyByTheImportersOfItsExtension) {
+  test::TempDir dir;
+  io::write_ply_mesh(dir / "mesh.ply", tetrahedron());
+  const std::string ply = read_file(dir / "mesh.ply");
+  EXPECT_EQ(io::import_scene(dir / "mesh.ply").meshes.at(0).num_faces, 4);
+  write_file_atomic(dir / "MESH.PLY", ply);
+  EXPECT_EQ(io::import_scene(dir / "MESH.PLY").meshes.at(0).num_faces, 4);
+  // Unrestricted, assimp falls back on every importer's signature and reads these as PLY.
+  write_file_atomic(dir / "mesh.glb", ply);
+  EXPECT_DAMA_ERROR(io::import_scene(dir / "mesh.glb"), "mesh.glb");
+  EXPECT_DAMA_ERROR(io::import_scene(dir / "mesh.glb"), "assimp cannot read it");
+  write_file_atomic(dir / "mesh.xyz", ply);
+  EXPECT_DAMA_ERROR(io::import_scene(dir / "mesh.xyz"), "assimp reads no '.xyz' files");
+  write_file_atomic(dir / "mesh", ply);
+  EXPECT_DAMA_ERROR(io::import_scene(dir / "mesh"), "a mesh file needs an extension");
+
+  Assimp::Importer importer;
+  const std::size_t all = importer.GetImporterCount();
+  const std::size_t kept = io::keep_importers_of(importer, "glb");
+  EXPECT_GT(kept, 0u);
+  EXPECT_LT(kept, all);
+  for (std::size_t i = 0; i < kept; ++i)
+    EXPECT_TRUE(io::lists_extension(importer.GetImporterInfo(i)->mFileExtensions, "glb"));
+  EXPECT_EQ(io::assimp_extension("a.b/Scan.GLB"), "glb");
+  EXPECT_EQ(io::assimp_extension("a.b/scan"), "");
 }
 
 TEST(PartsGlb, BadInputIsNamedAndWritesNothing) {

@@ -204,8 +204,9 @@ SubjectMesh read_subject_mesh(const fs::path& path) {
   // FlipUVs: every format's texture origin becomes the top-left texel, as the renderer wants.
   const unsigned flags = aiProcess_Triangulate | aiProcess_JoinIdenticalVertices |
                          aiProcess_FlipUVs | aiProcess_ValidateDataStructure;
-  io::require_assimp_survives(path, flags);
   Assimp::Importer importer;
+  io::read_only_as_its_extension(importer, path);
+  io::require_assimp_survives(path, flags);
   const aiScene* scene = importer.ReadFile(source, flags);
   require(scene != nullptr && !(scene->mFlags & AI_SCENE_FLAGS_INCOMPLETE) && scene->mRootNode,
           source, std::string("assimp cannot read it: ") + importer.GetErrorString());

@@ -16,6 +16,7 @@
 #include <fstream>
 
 #include "dama/core/error.h"
+#include "dama/io/assimp_importers.h"
 
 namespace fs = std::filesystem;
 
@@ -118,6 +119,14 @@ void require_glb_lengths_fit(const fs::path& path) {
   }
 }
 
+void read_only_as_its_extension(Assimp::Importer& importer, const fs::path& path) {
+  const std::string ext = assimp_extension(path.string());
+  require(keep_importers_of(importer, ext) > 0, path.string(),
+          (ext.empty() ? std::string("a mesh file needs an extension")
+                       : "assimp reads no '." + ext + "' files") +
+              " that names its format (.glb, .gltf, .obj, .ply, .fbx, .dae, .zae, ...)");
+}
+
 int probe_assimp_in_a_fork(const fs::path& path, unsigned int flags) {
   std::fflush(nullptr);  // nothing buffered is written twice by the child
   const pid_t child = fork();
@@ -125,6 +134,7 @@ int probe_assimp_in_a_fork(const fs::path& path, unsigned int flags) {
   if (child == 0) {
     let_the_probe_die_quietly();
     Assimp::Importer importer;
+    keep_importers_of(importer, assimp_extension(path.string()));
     importer.ReadFile(path.c_str(), flags);
     _exit(0);  // whether assimp read it or refused it: the real read reports that
   }
@@ -154,8 +164,9 @@ ImportedScene import_scene(const fs::path& path) {
   std::error_code ec;
   require(fs::is_regular_file(path, ec), source, "file not found");
   const unsigned flags = aiProcess_Triangulate | aiProcess_ValidateDataStructure;
-  require_assimp_survives(path, flags);
   Assimp::Importer importer;
+  read_only_as_its_extension(importer, path);
+  require_assimp_survives(path, flags);
   const aiScene* scene = importer.ReadFile(source, flags);
   require(scene != nullptr && !(scene->mFlags & AI_SCENE_FLAGS_INCOMPLETE), source,
           std::string("assimp cannot read it: ") + importer.GetErrorString());

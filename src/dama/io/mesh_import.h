@@ -8,6 +8,10 @@
 #include <string>
 #include <vector>
 
+namespace Assimp {
+class Importer;
+}
+
 namespace dama::io {
 
 struct ImportedMesh {
@@ -37,11 +41,15 @@ ImportedScene import_scene(const std::filesystem::path& path);
 // fuzzing) cost a gigabyte and seconds before its refusal.
 void require_glb_lengths_fit(const std::filesystem::path& path);
 
-// Checks require_glb_lengths_fit, then has assimp read `path` with `flags` (aiPostProcessSteps)
-// once in a child process, and throws dama::Error naming the file when that child crashed: some
-// malformed files crash assimp itself (Debian's 5.2: a glTF skin without inverseBindMatrices,
-// found by fuzzing), and dama reads every mesh file through this first so that such a file is a
-// clear refusal, not a crash of dama.
+// Leaves `importer` only the importers that list `path`'s extension (io/assimp_importers.h says
+// why); throws dama::Error naming the file when assimp has none for it.
+void read_only_as_its_extension(Assimp::Importer& importer, const std::filesystem::path& path);
+
+// Checks require_glb_lengths_fit, then has assimp read `path` with `flags` (aiPostProcessSteps),
+// with the importers of its extension only, once in a child process, and throws dama::Error naming
+// the file when that child crashed: some malformed files crash assimp itself (Debian's 5.2: a glTF
+// skin without inverseBindMatrices, found by fuzzing), and dama reads every mesh file through this
+// first so that such a file is a clear refusal, not a crash of dama.
 void require_assimp_survives(const std::filesystem::path& path, unsigned int flags);
 
 // How require_assimp_survives has assimp read `path` with `flags` in another process: returns how
