@@ -15,7 +15,12 @@ cd "$(dirname "$0")/.."
 all=(npz npy ply_mesh splat_ply obj image body_params amass gltf dataset)
 # Inputs per target in --smoke: about 3-8 s each here (docs/hardening.md).
 declare -A smoke_runs=([npz]=15000 [npy]=30000 [ply_mesh]=8000 [splat_ply]=10000 [obj]=3000
-  [image]=3000 [body_params]=10000 [amass]=20000 [gltf]=50 [dataset]=20000)
+  [image]=3000 [body_params]=10000 [amass]=20000 [gltf]=1500 [dataset]=20000)
+# A leak inside assimp's glTF importer (suppressed in fuzz/lsan.supp) on most malformed inputs made
+# libFuzzer scan the whole heap after each of them (60 % of the target's time): the glTF target
+# checks leaks once, when it ends, and may grow by what assimp leaks (~3 KB an input)
+# (docs/hardening.md).
+declare -A target_flags=([gltf]="-detect_leaks=0 -rss_limit_mb=8192")
 smoke=0
 if [ "${1:-}" = --smoke ]; then
   smoke=1
@@ -112,8 +117,9 @@ for t in "${targets[@]}"; do
   before=$(find "$build_dir/crashes" -name "$t-*" | wc -l)
   rc=0
   start=$SECONDS
+  # shellcheck disable=SC2086  # target_flags holds several flags
   "$build_dir/fuzz/fuzz_$t" "${budget[@]}" -rss_limit_mb=2048 -malloc_limit_mb=1024 \
-    -timeout=10 -print_final_stats=1 -artifact_prefix="$build_dir/crashes/$t-" \
+    ${target_flags[$t]:-} -timeout=10 -print_final_stats=1 -artifact_prefix="$build_dir/crashes/$t-" \
     "$corpus" "$seeds/$t" "$regressions/$t" > "$log" 2>&1 || rc=$?
   took=$((SECONDS - start))
   crashes=$(($(find "$build_dir/crashes" -name "$t-*" | wc -l) - before))

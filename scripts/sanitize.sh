@@ -28,8 +28,11 @@ built=$(date +%s)
 # (heap/stack overflows, use after free, double free, UB) stops the test with a report.
 export ASAN_OPTIONS="detect_leaks=0:halt_on_error=1:abort_on_error=0:detect_stack_use_after_return=0:strict_string_checks=1:check_initialization_order=1"
 export UBSAN_OPTIONS="print_stacktrace=1:halt_on_error=1"
+# The instrumented dama runs 5-20 times slower: the Python tests' timeouts scale with it, and a
+# test may take up to two hours (the end-to-end reconstruction took 27 minutes here).
+export DAMA_TEST_TIMEOUT_SCALE="${DAMA_TEST_TIMEOUT_SCALE:-20}"
 status=0
-ctest --test-dir "$build_dir" --output-on-failure -j "$(nproc)" --no-tests=error --timeout 1800 "$@" ||
+ctest --test-dir "$build_dir" --output-on-failure -j "$(nproc)" --no-tests=error --timeout 7200 "$@" ||
   status=$?
 echo "sanitize: build $((built - start)) s, tests $(($(date +%s) - built)) s, ctest exit $status"
 exit $status

@@ -20,11 +20,13 @@ import pytest
 
 DAMA = os.environ.get("DAMA_EXECUTABLE", "dama")
 TIMEOUT_S = 60
+# An instrumented dama (scripts/sanitize.sh) runs many times slower: every timeout scales.
+TIMEOUT_SCALE = float(os.environ.get("DAMA_TEST_TIMEOUT_SCALE", "1"))
 
 
 def dama(*args, timeout=TIMEOUT_S):
     return subprocess.run([DAMA, "--quiet", *map(str, args)], capture_output=True,
-                          timeout=timeout)
+                          timeout=timeout * TIMEOUT_SCALE)
 
 
 @pytest.fixture(scope="module")
