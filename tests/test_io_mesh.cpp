@@ -648,6 +648,44 @@ TEST(PartsGlb, LengthsBeyondTheFileAreRefusedBeforeAssimpAllocatesThem) {
   EXPECT_EQ(read(good).meshes.size(), 2u);
 }
 
+TEST(AssimpProbe, GltfStripsOfTooFewVerticesAreRefusedBeforeAssimpCountsTheirFaces) {
+  test::TempDir dir;
+  const auto path = dir / "strip.gltf";
+  const auto with_primitive = [&](const std::string& primitive) {
+    write_file_atomic(path,
+                      R"({"asset": {"version": "2.0"}, "accessors": [{"count": 2}, {"count": 5}],
+                          "meshes": [{"primitives": [{"attributes": {"POSITION": 1}}, )" +
+                          primitive + "]}]}");
+  };
+  with_primitive(R"({"attributes": {}, "mode": 3})");
+  EXPECT_DAMA_ERROR(io::require_gltf_strips_have_vertices(path), "strip.gltf");
+  EXPECT_DAMA_ERROR(io::import_scene(path),
+                    "glTF mesh 0 primitive 1: a line strip of 0 vertices (fewer than 2)");
+  with_primitive(R"({"attributes": {"POSITION": 1}, "indices": 0, "mode": 6})");
+  EXPECT_DAMA_ERROR(io::require_gltf_strips_have_vertices(path),
+                    "a triangle fan of 2 vertices (fewer than 3)");
+  with_primitive(R"({"attributes": {"POSITION": 0}, "mode": 2})");
+  EXPECT_NO_THROW(io::require_gltf_strips_have_vertices(path));
+  with_primitive(R"({"attributes": {"POSITION": 1}, "mode": 5})");
+  EXPECT_NO_THROW(io::require_gltf_strips_have_vertices(path));
+  with_primitive(R"({"attributes": {}, "mode": 4})");  // no triangles, not malformed
+  EXPECT_NO_THROW(io::require_gltf_strips_have_vertices(path));
+  with_primitive(R"({"attributes": {}, "mode": 3}, {)");  // not JSON: assimp refuses it
+  EXPECT_NO_THROW(io::require_gltf_strips_have_vertices(path));
+  // In binary glTF, the JSON chunk.
+  const auto u32 = [](std::uint32_t v) {
+    return std::string(reinterpret_cast<const char*>(&v), 4);
+  };
+  std::string json = R"({"asset": {"version": "2.0"}, "meshes": [{"primitives": [{"mode": 5}]}]})";
+  json.resize((json.size() + 3) / 4 * 4, ' ');
+  const auto n = static_cast<std::uint32_t>(json.size());
+  write_file_atomic(dir / "strip.glb", "glTF" + u32(2) + u32(20 + n) + u32(n) + "JSON" + json);
+  EXPECT_DAMA_ERROR(io::require_gltf_strips_have_vertices(dir / "strip.glb"),
+                    "a triangle strip of 0 vertices");
+  io::write_parts_glb(dir / "parts.glb", {colored_box(), textured_quad()});
+  EXPECT_NO_THROW(io::require_gltf_strips_have_vertices(dir / "parts.glb"));
+}
+
 // A probe that reports a crash of its own real child, killed by `signal`.
 template <int signal>
 int probe_killed_by(const std::filesystem::path&, unsigned) {

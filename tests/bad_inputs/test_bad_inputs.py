@@ -348,6 +348,9 @@ CASES = [
     # import
     ("import mesh missing", lambda c: imp(c, None), "file not found"),
     ("import mesh random bytes", lambda c: (random_bytes(c.dir / "s.glb"), imp(c, None, mesh="s.glb"))[1], "s.glb"),
+    ("import OBJ named .glb", lambda c: imp(c, OBJ_BODY, mesh="s.glb"), "assimp cannot read it"),
+    ("import mesh of unknown extension", lambda c: imp(c, OBJ_BODY, mesh="s.xyz"), "assimp reads no '.xyz' files"),
+    ("import mesh without extension", lambda c: imp(c, OBJ_BODY, mesh="s"), "needs an extension"),
     ("import mesh without triangles", lambda c: imp(c, "o Body\nv 0 0 0\nv 0 1.7 0\nl 1 2\n"), "s.obj"),
     ("import NaN vertex", lambda c: imp(c, OBJ_BODY.replace("v 0 1.7 0", "v nan 1.7 0")), "not all finite"),
     ("import unrecognisable part names", lambda c: imp(c, OBJ_BODY.replace("o Body", "o Thing")), "no name that says what they are: Thing"),

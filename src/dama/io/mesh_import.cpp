@@ -14,8 +14,11 @@
 #include <csignal>
 #include <cstdio>
 #include <fstream>
+#include <iterator>
+#include <optional>
 
 #include "dama/core/error.h"
+#include "dama/core/json.h"
 #include "dama/io/assimp_importers.h"
 
 namespace fs = std::filesystem;
@@ -80,6 +83,57 @@ std::uint64_t u32_at(const std::array<unsigned char, 20>& bytes, std::size_t at)
 
 AssimpProbe assimp_probe = probe_assimp_in_a_fork;
 
+// The JSON of a glTF file: all of a .gltf, the first chunk of a binary glTF 2.0 (when it is the
+// JSON chunk); nullopt for other files and for JSON that does not parse.
+std::optional<Json> gltf_json(const fs::path& path) {
+  std::ifstream in(path, std::ios::binary);
+  std::array<unsigned char, 20> head{};
+  in.read(reinterpret_cast<char*>(head.data()), head.size());
+  const bool binary = in.gcount() >= 4 && std::string(head.begin(), head.begin() + 4) == "glTF";
+  std::string text;
+  if (binary) {
+    if (in.gcount() < 20 || std::string(head.begin() + 16, head.end()) != "JSON")
+      return std::nullopt;
+    text.resize(u32_at(head, 12));  // it fits in the file: require_glb_lengths_fit
+    in.read(text.data(), static_cast<std::streamsize>(text.size()));
+    text.resize(static_cast<std::size_t>(in.gcount()));
+  } else if (assimp_extension(path.string()) == "gltf") {
+    in.clear();
+    in.seekg(0);
+    text.assign(std::istreambuf_iterator<char>(in), std::istreambuf_iterator<char>());
+  } else {
+    return std::nullopt;
+  }
+  Json j = Json::parse(text, nullptr, /*allow_exceptions=*/false);
+  if (j.is_discarded()) return std::nullopt;
+  return j;
+}
+
+// The vertex count a primitive's faces are made of: its indices' count, else its positions'
+// count (0 without either); nullopt when it cannot be told (assimp then refuses the file itself).
+std::optional<std::int64_t> primitive_vertex_count(const Json& gltf, const Json& primitive) {
+  const Json* accessor_index = nullptr;
+  if (primitive.contains("indices")) {
+    accessor_index = &primitive["indices"];
+  } else if (primitive.contains("attributes") && primitive["attributes"].is_object() &&
+             primitive["attributes"].contains("POSITION")) {
+    accessor_index = &primitive["attributes"]["POSITION"];
+  } else {
+    return 0;
+  }
+  if (!accessor_index->is_number_unsigned() || !gltf.contains("accessors") ||
+      !gltf["accessors"].is_array())
+    return std::nullopt;
+  const auto i = accessor_index->get<std::uint64_t>();
+  if (i >= gltf["accessors"].size()) return std::nullopt;
+  const Json& accessor = gltf["accessors"][i];
+  if (!accessor.is_object() || !accessor.contains("count") ||
+      !accessor["count"].is_number_unsigned())
+    return std::nullopt;
+  return static_cast<std::int64_t>(
+      std::min<std::uint64_t>(accessor["count"].get<std::uint64_t>(), 1u << 31));
+}
+
 }  // namespace
 
 void require_glb_lengths_fit(const fs::path& path) {
@@ -119,12 +173,45 @@ void require_glb_lengths_fit(const fs::path& path) {
   }
 }
 
+void require_gltf_strips_have_vertices(const fs::path& path) {
+  const std::optional<Json> gltf = gltf_json(path);
+  if (!gltf || !gltf->is_object() || !gltf->contains("meshes") || !(*gltf)["meshes"].is_array())
+    return;
+  const auto& meshes = (*gltf)["meshes"];
+  for (std::size_t m = 0; m < meshes.size(); ++m) {
+    if (!meshes[m].is_object() || !meshes[m].contains("primitives") ||
+        !meshes[m]["primitives"].is_array())
+      continue;
+    const auto& primitives = meshes[m]["primitives"];
+    for (std::size_t p = 0; p < primitives.size(); ++p) {
+      const Json& primitive = primitives[p];
+      if (!primitive.is_object() || !primitive.contains("mode") ||
+          !primitive["mode"].is_number_integer())
+        continue;  // triangles by default
+      const auto mode = primitive["mode"].get<std::int64_t>();
+      const bool lines = mode == 2 || mode == 3;      // LINE_LOOP, LINE_STRIP
+      const bool triangles = mode == 5 || mode == 6;  // TRIANGLE_STRIP, TRIANGLE_FAN
+      if (!lines && !triangles) continue;
+      const std::int64_t least = lines ? 2 : 3;
+      const std::optional<std::int64_t> n = primitive_vertex_count(*gltf, primitive);
+      require(!n || *n >= least, path.string(),
+              "glTF mesh " + std::to_string(m) + " primitive " + std::to_string(p) + ": a " +
+                  (mode == 2   ? "line loop"
+                   : mode == 3 ? "line strip"
+                   : mode == 5 ? "triangle strip"
+                               : "triangle fan") +
+                  " of " + std::to_string(n.value_or(0)) + " vertices (fewer than " +
+                  std::to_string(least) + "): it is malformed");
+    }
+  }
+}
+
 void read_only_as_its_extension(Assimp::Importer& importer, const fs::path& path) {
   const std::string ext = assimp_extension(path.string());
   require(keep_importers_of(importer, ext) > 0, path.string(),
           (ext.empty() ? std::string("a mesh file needs an extension")
-                       : "assimp reads no '." + ext + "' files") +
-              " that names its format (.glb, .gltf, .obj, .ply, .fbx, .dae, .zae, ...)");
+                       : "assimp reads no '." + ext + "' files: the extension must be one") +
+              " that names the file's format (.glb, .gltf, .obj, .ply, .fbx, .dae, .zae, ...)");
 }
 
 int probe_assimp_in_a_fork(const fs::path& path, unsigned int flags) {
@@ -150,6 +237,7 @@ void set_assimp_probe(AssimpProbe probe) {
 
 void require_assimp_survives(const fs::path& path, unsigned int flags) {
   require_glb_lengths_fit(path);
+  require_gltf_strips_have_vertices(path);
   const int status = assimp_probe(path, flags);
   const bool crashed = WIFSIGNALED(status) || (WIFEXITED(status) && WEXITSTATUS(status) != 0);
   require(!crashed, path.string(),

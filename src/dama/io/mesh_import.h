@@ -41,15 +41,23 @@ ImportedScene import_scene(const std::filesystem::path& path);
 // fuzzing) cost a gigabyte and seconds before its refusal.
 void require_glb_lengths_fit(const std::filesystem::path& path);
 
+// Throws dama::Error naming `path` when it is glTF (a .gltf file, or binary glTF) with a line
+// strip or loop of fewer than 2 vertices, or a triangle strip or fan of fewer than 3. assimp 5.2
+// counts their segments or triangles as n − 1 or n − 2 in unsigned arithmetic: a strip of no
+// vertices asked for 4,294,967,295 faces (64 GB; found by fuzzing). A file whose JSON does not
+// parse is left to assimp, which refuses it.
+void require_gltf_strips_have_vertices(const std::filesystem::path& path);
+
 // Leaves `importer` only the importers that list `path`'s extension (io/assimp_importers.h says
 // why); throws dama::Error naming the file when assimp has none for it.
 void read_only_as_its_extension(Assimp::Importer& importer, const std::filesystem::path& path);
 
-// Checks require_glb_lengths_fit, then has assimp read `path` with `flags` (aiPostProcessSteps),
-// with the importers of its extension only, once in a child process, and throws dama::Error naming
-// the file when that child crashed: some malformed files crash assimp itself (Debian's 5.2: a glTF
-// skin without inverseBindMatrices, found by fuzzing), and dama reads every mesh file through this
-// first so that such a file is a clear refusal, not a crash of dama.
+// Checks require_glb_lengths_fit and require_gltf_strips_have_vertices, then has assimp read `path`
+// with `flags` (aiPostProcessSteps), with the importers of its extension only, once in a child
+// process, and throws dama::Error naming the file when that child crashed: some malformed files
+// crash assimp itself (Debian's 5.2: a glTF skin without inverseBindMatrices, found by fuzzing),
+// and dama reads every mesh file through this first so that such a file is a clear refusal, not a
+// crash of dama.
 void require_assimp_survives(const std::filesystem::path& path, unsigned int flags);
 
 // How require_assimp_survives has assimp read `path` with `flags` in another process: returns how
