@@ -672,6 +672,17 @@ TEST(AssimpProbe, GltfStripsOfTooFewVerticesAreRefusedBeforeAssimpCountsTheirFac
   EXPECT_NO_THROW(io::require_gltf_strips_have_vertices(path));
   with_primitive(R"({"attributes": {}, "mode": 3}, {)");  // not JSON: assimp refuses it
   EXPECT_NO_THROW(io::require_gltf_strips_have_vertices(path));
+  // Read as assimp's rapidjson reads it: any bytes in strings, nothing after a NUL byte.
+  with_primitive("{\"name\": \"\xd5\xff\", \"mode\": 3}");
+  EXPECT_DAMA_ERROR(io::require_gltf_strips_have_vertices(path), "a line strip of 0 vertices");
+  with_primitive(std::string("{\"mode\": 3}]}]}\0\0garbage", 23) + "{");
+  EXPECT_DAMA_ERROR(io::require_gltf_strips_have_vertices(path), "a line strip of 0 vertices");
+  with_primitive(R"({"mode": 4, "mode": 3})");
+  EXPECT_DAMA_ERROR(io::require_gltf_strips_have_vertices(path), "the key 'mode' twice");
+  with_primitive(R"({"attributes": {"POSITION": 1}, "indices": "0", "mode": 6})");
+  EXPECT_NO_THROW(io::require_gltf_strips_have_vertices(path));  // indices no number: positions
+  with_primitive(R"({"attributes": {"POSITION": 1}, "indices": 7, "mode": 6})");
+  EXPECT_NO_THROW(io::require_gltf_strips_have_vertices(path));  // no such accessor: positions
   // In binary glTF, the JSON chunk.
   const auto u32 = [](std::uint32_t v) {
     return std::string(reinterpret_cast<const char*>(&v), 4);

@@ -16,6 +16,8 @@
 #include <fstream>
 #include <iterator>
 #include <optional>
+#include <set>
+#include <vector>
 
 #include "dama/core/error.h"
 #include "dama/core/json.h"
@@ -104,34 +106,54 @@ std::optional<Json> gltf_json(const fs::path& path) {
   } else {
     return std::nullopt;
   }
-  Json j = Json::parse(text, nullptr, /*allow_exceptions=*/false);
+  // Parsed as assimp's rapidjson reads it: up to the first NUL byte, bytes of any encoding in
+  // strings (they are not its structure), and a key twice in an object is refused, since each
+  // parser would take another of the two.
+  text.resize(std::min(text.find('\0'), text.size()));
+  for (char& c : text) {
+    if (static_cast<unsigned char>(c) >= 0x80) c = '?';
+  }
+  std::vector<std::set<std::string>> keys;
+  std::string twice;
+  const auto no_key_twice = [&](int, nlohmann::detail::parse_event_t event, Json& parsed) {
+    using Event = nlohmann::detail::parse_event_t;
+    if (event == Event::object_start) keys.emplace_back();
+    if (event == Event::object_end && !keys.empty()) keys.pop_back();
+    if (event == Event::key && !keys.empty() &&
+        !keys.back().insert(parsed.get<std::string>()).second)
+      twice = parsed.get<std::string>();
+    return true;
+  };
+  Json j = Json::parse(text, no_key_twice, /*allow_exceptions=*/false);
   if (j.is_discarded()) return std::nullopt;
+  require(twice.empty(), path.string(),
+          "glTF JSON has the key '" + twice + "' twice in one object: it is malformed");
   return j;
 }
 
-// The vertex count a primitive's faces are made of: its indices' count, else its positions'
-// count (0 without either); nullopt when it cannot be told (assimp then refuses the file itself).
-std::optional<std::int64_t> primitive_vertex_count(const Json& gltf, const Json& primitive) {
-  const Json* accessor_index = nullptr;
-  if (primitive.contains("indices")) {
-    accessor_index = &primitive["indices"];
-  } else if (primitive.contains("attributes") && primitive["attributes"].is_object() &&
-             primitive["attributes"].contains("POSITION")) {
-    accessor_index = &primitive["attributes"]["POSITION"];
-  } else {
-    return 0;
-  }
-  if (!accessor_index->is_number_unsigned() || !gltf.contains("accessors") ||
-      !gltf["accessors"].is_array())
+// The count of accessor `index` of `gltf`, as assimp reads it (0 when it is no unsigned
+// integer); nullopt when `index` names no accessor.
+std::optional<std::uint64_t> accessor_count(const Json& gltf, const Json& index) {
+  if (!index.is_number_unsigned() || !gltf.contains("accessors") || !gltf["accessors"].is_array())
     return std::nullopt;
-  const auto i = accessor_index->get<std::uint64_t>();
-  if (i >= gltf["accessors"].size()) return std::nullopt;
+  const auto i = index.get<std::uint64_t>();
+  if (i >= gltf["accessors"].size() || !gltf["accessors"][i].is_object()) return std::nullopt;
   const Json& accessor = gltf["accessors"][i];
-  if (!accessor.is_object() || !accessor.contains("count") ||
-      !accessor["count"].is_number_unsigned())
-    return std::nullopt;
-  return static_cast<std::int64_t>(
-      std::min<std::uint64_t>(accessor["count"].get<std::uint64_t>(), 1u << 31));
+  if (!accessor.contains("count") || !accessor["count"].is_number_unsigned()) return 0;
+  return accessor["count"].get<std::uint64_t>();
+}
+
+// The vertex count a primitive's faces are made of, as assimp takes it: its indices' count, else
+// its positions' count, else 0.
+std::uint64_t primitive_vertex_count(const Json& gltf, const Json& primitive) {
+  if (primitive.contains("indices")) {
+    if (const auto n = accessor_count(gltf, primitive["indices"])) return *n;
+  }
+  if (primitive.contains("attributes") && primitive["attributes"].is_object() &&
+      primitive["attributes"].contains("POSITION")) {
+    if (const auto n = accessor_count(gltf, primitive["attributes"]["POSITION"])) return *n;
+  }
+  return 0;
 }
 
 }  // namespace
@@ -192,16 +214,16 @@ void require_gltf_strips_have_vertices(const fs::path& path) {
       const bool lines = mode == 2 || mode == 3;      // LINE_LOOP, LINE_STRIP
       const bool triangles = mode == 5 || mode == 6;  // TRIANGLE_STRIP, TRIANGLE_FAN
       if (!lines && !triangles) continue;
-      const std::int64_t least = lines ? 2 : 3;
-      const std::optional<std::int64_t> n = primitive_vertex_count(*gltf, primitive);
-      require(!n || *n >= least, path.string(),
+      const std::uint64_t least = lines ? 2 : 3;
+      const std::uint64_t n = primitive_vertex_count(*gltf, primitive);
+      require(n >= least, path.string(),
               "glTF mesh " + std::to_string(m) + " primitive " + std::to_string(p) + ": a " +
                   (mode == 2   ? "line loop"
                    : mode == 3 ? "line strip"
                    : mode == 5 ? "triangle strip"
                                : "triangle fan") +
-                  " of " + std::to_string(n.value_or(0)) + " vertices (fewer than " +
-                  std::to_string(least) + "): it is malformed");
+                  " of " + std::to_string(n) + " vertices (fewer than " + std::to_string(least) +
+                  "): it is malformed");
     }
   }
 }

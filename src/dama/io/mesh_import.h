@@ -44,8 +44,9 @@ void require_glb_lengths_fit(const std::filesystem::path& path);
 // Throws dama::Error naming `path` when it is glTF (a .gltf file, or binary glTF) with a line
 // strip or loop of fewer than 2 vertices, or a triangle strip or fan of fewer than 3. assimp 5.2
 // counts their segments or triangles as n − 1 or n − 2 in unsigned arithmetic: a strip of no
-// vertices asked for 4,294,967,295 faces (64 GB; found by fuzzing). A file whose JSON does not
-// parse is left to assimp, which refuses it.
+// vertices asked for 4,294,967,295 faces (64 GB; found by fuzzing). The JSON is read as assimp
+// reads it (up to a NUL byte, strings in any encoding); a key twice in one object is refused, and
+// JSON that does not parse is left to assimp, which refuses it.
 void require_gltf_strips_have_vertices(const std::filesystem::path& path);
 
 // Leaves `importer` only the importers that list `path`'s extension (io/assimp_importers.h says
