@@ -26,7 +26,8 @@
 namespace fs = std::filesystem;
 
 // Defined by the sanitizer runtimes only (a fuzzing or sanitizer build); null elsewhere.
-extern "C" void __sanitizer_set_death_callback(void (*callback)()) __attribute__((weak));
+extern "C" void __sanitizer_set_death_callback(  // NOLINT(bugprone-reserved-identifier)
+    void (*callback)()) __attribute__((weak));
 
 namespace dama::io {
 namespace {
@@ -94,8 +95,9 @@ std::optional<Json> gltf_json(const fs::path& path) {
   const bool binary = in.gcount() >= 4 && std::string(head.begin(), head.begin() + 4) == "glTF";
   std::string text;
   if (binary) {
-    if (in.gcount() < 20 || std::string(head.begin() + 16, head.end()) != "JSON")
+    if (in.gcount() < 20 || std::string(head.begin() + 16, head.end()) != "JSON") {
       return std::nullopt;
+    }
     text.resize(u32_at(head, 12));  // it fits in the file: require_glb_lengths_fit
     in.read(text.data(), static_cast<std::streamsize>(text.size()));
     text.resize(static_cast<std::size_t>(in.gcount()));
@@ -120,8 +122,9 @@ std::optional<Json> gltf_json(const fs::path& path) {
     if (event == Event::object_start) keys.emplace_back();
     if (event == Event::object_end && !keys.empty()) keys.pop_back();
     if (event == Event::key && !keys.empty() &&
-        !keys.back().insert(parsed.get<std::string>()).second)
+        !keys.back().insert(parsed.get<std::string>()).second) {
       twice = parsed.get<std::string>();
+    }
     return true;
   };
   Json j = Json::parse(text, no_key_twice, /*allow_exceptions=*/false);
@@ -134,8 +137,9 @@ std::optional<Json> gltf_json(const fs::path& path) {
 // The count of accessor `index` of `gltf`, as assimp reads it (0 when it is no unsigned
 // integer); nullopt when `index` names no accessor.
 std::optional<std::uint64_t> accessor_count(const Json& gltf, const Json& index) {
-  if (!index.is_number_unsigned() || !gltf.contains("accessors") || !gltf["accessors"].is_array())
+  if (!index.is_number_unsigned() || !gltf.contains("accessors") || !gltf["accessors"].is_array()) {
     return std::nullopt;
+  }
   const auto i = index.get<std::uint64_t>();
   if (i >= gltf["accessors"].size() || !gltf["accessors"][i].is_object()) return std::nullopt;
   const Json& accessor = gltf["accessors"][i];
@@ -197,19 +201,22 @@ void require_glb_lengths_fit(const fs::path& path) {
 
 void require_gltf_strips_have_vertices(const fs::path& path) {
   const std::optional<Json> gltf = gltf_json(path);
-  if (!gltf || !gltf->is_object() || !gltf->contains("meshes") || !(*gltf)["meshes"].is_array())
+  if (!gltf || !gltf->is_object() || !gltf->contains("meshes") || !(*gltf)["meshes"].is_array()) {
     return;
+  }
   const auto& meshes = (*gltf)["meshes"];
   for (std::size_t m = 0; m < meshes.size(); ++m) {
     if (!meshes[m].is_object() || !meshes[m].contains("primitives") ||
-        !meshes[m]["primitives"].is_array())
+        !meshes[m]["primitives"].is_array()) {
       continue;
+    }
     const auto& primitives = meshes[m]["primitives"];
     for (std::size_t p = 0; p < primitives.size(); ++p) {
       const Json& primitive = primitives[p];
       if (!primitive.is_object() || !primitive.contains("mode") ||
-          !primitive["mode"].is_number_integer())
+          !primitive["mode"].is_number_integer()) {
         continue;  // triangles by default
+      }
       const auto mode = primitive["mode"].get<std::int64_t>();
       const bool lines = mode == 2 || mode == 3;      // LINE_LOOP, LINE_STRIP
       const bool triangles = mode == 5 || mode == 6;  // TRIANGLE_STRIP, TRIANGLE_FAN
