@@ -643,6 +643,40 @@ TEST(PartsGlb, LengthsBeyondTheFileAreRefusedBeforeAssimpAllocatesThem) {
       read(with_u32(8, good.size() + 1)),
       "header declares " + std::to_string(good.size() + 1) + " bytes, the file has " + size);
   EXPECT_DAMA_ERROR(read(good.substr(0, good.size() - 1)), "header declares");
+  // assimp reads the JSON chunk whatever length the header declares (a fuzzer's input declared
+  // 0 bytes and a 16 MB chunk).
+  const std::string empty_header = with_u32(8, 0);
+  std::string huge_json = empty_header;
+  std::memcpy(&huge_json[12], "\x00\x00\x00\x01", 4);
+  EXPECT_DAMA_ERROR(read(huge_json),
+                    "JSON chunk ends at byte 16777236, beyond the " + size + " bytes of the file");
+  // … and no BIN chunk beyond the declared length.
+  write_file_atomic(path, empty_header);
+  EXPECT_NO_THROW(io::require_glb_lengths_fit(path));
+  // The BIN chunk starts after the JSON's padding to 4 bytes, which its length need not count.
+  std::string json = good.substr(20, json_length);
+  json.erase(json.find_last_not_of(' ') + 1);
+  if (json.size() % 4 == 0) json += ' ';
+  const auto json_bytes = static_cast<std::uint32_t>(json.size());
+  json.resize((json.size() + 3) / 4 * 4, ' ');
+  std::string unpadded = good.substr(0, 8) + "........JSON" + json + good.substr(bin_at);
+  const auto unpadded_bytes = static_cast<std::uint32_t>(unpadded.size());
+  std::memcpy(&unpadded[8], &unpadded_bytes, 4);
+  std::memcpy(&unpadded[12], &json_bytes, 4);
+  EXPECT_EQ(read(unpadded).meshes.size(), 2u);
+  std::memcpy(&unpadded[20 + json.size()], &unpadded_bytes, 4);
+  EXPECT_DAMA_ERROR(read(unpadded), "BIN chunk ends at byte");
+  // glTF 1.0: the content and then the body, from the content's end rounded up to 4 bytes.
+  std::string version1 = good.substr(0, 20) + std::string(12, ' ');
+  const std::uint32_t one = 1, content = 9, zero = 0;
+  std::memcpy(&version1[4], &one, 4);
+  std::memcpy(&version1[12], &content, 4);
+  std::memcpy(&version1[16], &zero, 4);
+  const std::uint32_t content_end = 29;
+  std::memcpy(&version1[8], &content_end, 4);
+  EXPECT_DAMA_ERROR(read(version1),
+                    "content, padded to 4 bytes, ends at byte 32, beyond the 29 "
+                    "bytes of the length its header declares");
   // Within the lengths, assimp decides; bytes after the declared length are not read.
   EXPECT_EQ(read(good + std::string(64, '\xff')).meshes.size(), 2u);
   EXPECT_EQ(read(good).meshes.size(), 2u);

@@ -98,9 +98,8 @@ std::optional<Json> gltf_json(const fs::path& path) {
     if (in.gcount() < 20 || std::string(head.begin() + 16, head.end()) != "JSON") {
       return std::nullopt;
     }
-    text.resize(u32_at(head, 12));  // it fits in the file: require_glb_lengths_fit
-    in.read(text.data(), static_cast<std::streamsize>(text.size()));
-    text.resize(static_cast<std::size_t>(in.gcount()));
+    text.assign(std::istreambuf_iterator<char>(in), std::istreambuf_iterator<char>());
+    text.resize(std::min<std::uint64_t>(text.size(), u32_at(head, 12)));
   } else if (assimp_extension(path.string()) == "gltf") {
     in.clear();
     in.seekg(0);
@@ -175,28 +174,30 @@ void require_glb_lengths_fit(const fs::path& path) {
   require(length <= size, source,
           "binary glTF header declares " + std::to_string(length) + " bytes, the file has " +
               std::to_string(size) + ": it is truncated or malformed");
-  const auto require_fits = [&](const std::string& what, std::uint64_t end) {
-    require(end <= length, source,
+  const auto require_fits = [&](const std::string& what, std::uint64_t end, std::uint64_t limit) {
+    require(end <= limit, source,
             "binary glTF " + what + " ends at byte " + std::to_string(end) + ", beyond the " +
-                std::to_string(length) + " bytes of the file: it is truncated or malformed");
+                std::to_string(limit) + " bytes of the " +
+                (limit == size ? "file" : "length its header declares") +
+                ": it is truncated or malformed");
   };
-  if (u32_at(head, 4) == 1) {  // glTF 1.0: one JSON content after a 20-byte header
-    if (in.gcount() == 20) require_fits("content", 20 + u32_at(head, 12));
+  if (in.gcount() < 20) return;  // assimp cannot read a chunk header and refuses the file
+  // assimp reads and zeroes the JSON (glTF 1.0: the content) whatever the header's length says,
+  // then a glTF 1.0 body from the content's end, rounded up to 4 bytes, to the declared length
+  // (an unsigned difference), and a glTF 2.0 BIN chunk where the declared length holds its header.
+  const std::uint64_t json_end = 20 + u32_at(head, 12);
+  require_fits(u32_at(head, 4) == 1 ? "content" : "JSON chunk", json_end, size);
+  const std::uint64_t padded = (json_end + 3) / 4 * 4;
+  if (u32_at(head, 4) == 1) {
+    require_fits("content, padded to 4 bytes,", padded, length);
     return;
   }
-  // glTF 2.0: chunks of an 8-byte header (length, type) and their data. assimp reads the first
-  // two (JSON, then BIN), allocating each declared length before reading it.
-  std::uint64_t at = 12;
-  for (const char* chunk : {"JSON chunk", "BIN chunk"}) {
-    if (at + 8 > length) return;
-    in.clear();
-    in.seekg(static_cast<std::streamoff>(at));
-    in.read(reinterpret_cast<char*>(head.data()), 4);
-    if (in.gcount() < 4) return;
-    const std::uint64_t end = at + 8 + u32_at(head, 0);
-    require_fits(chunk, end);
-    at = end;
-  }
+  if (length < padded + 8) return;
+  in.clear();
+  in.seekg(static_cast<std::streamoff>(padded));
+  in.read(reinterpret_cast<char*>(head.data()), 4);
+  if (in.gcount() < 4) return;
+  require_fits("BIN chunk", padded + 8 + u32_at(head, 0), length);
 }
 
 void require_gltf_strips_have_vertices(const fs::path& path) {

@@ -35,10 +35,12 @@ struct ImportedScene {
 // file when it is missing or assimp cannot read it.
 ImportedScene import_scene(const std::filesystem::path& path);
 
-// Throws dama::Error naming `path` when it is binary glTF (it starts with "glTF") whose header or
-// first two chunks declare more bytes than the file holds. assimp allocates and zeroes a chunk's
-// declared length before reading it: a 22 KB file declaring a 998 MB JSON chunk (found by
-// fuzzing) cost a gigabyte and seconds before its refusal.
+// Throws dama::Error naming `path` when it is binary glTF (it starts with "glTF") whose header,
+// JSON chunk or content, or BIN chunk or body declares more bytes than the file holds (the BIN
+// chunk and the glTF 1.0 body: than the header declares), each where assimp reads it. assimp
+// allocates and zeroes a chunk's declared length before reading it: a 22 KB file declaring a
+// 998 MB JSON chunk (found by fuzzing) cost a gigabyte and seconds before its refusal, and so did
+// a 16 MB one in a file whose header declares 0 bytes (found by fuzzing again).
 void require_glb_lengths_fit(const std::filesystem::path& path);
 
 // Throws dama::Error naming `path` when it is glTF (a .gltf file, or binary glTF) with a line
