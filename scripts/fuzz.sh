@@ -18,9 +18,10 @@ declare -A smoke_runs=([npz]=15000 [npy]=30000 [ply_mesh]=8000 [splat_ply]=10000
   [image]=3000 [body_params]=10000 [amass]=20000 [gltf]=1500 [dataset]=20000)
 # A leak inside assimp's glTF importer (suppressed in fuzz/lsan.supp) on most malformed inputs made
 # libFuzzer scan the whole heap after each of them (60 % of the target's time): the glTF target
-# checks leaks once, when it ends, and may grow by what assimp leaks (~3 KB an input)
+# checks leaks once, when it ends, and may grow by what assimp leaks (3-7 KB an input: 12 GB
+# holds over a million inputs)
 # (docs/hardening.md).
-declare -A target_flags=([gltf]="-detect_leaks=0 -rss_limit_mb=8192")
+declare -A target_flags=([gltf]="-detect_leaks=0 -rss_limit_mb=12288")
 smoke=0
 if [ "${1:-}" = --smoke ]; then
   smoke=1

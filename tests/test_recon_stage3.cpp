@@ -16,6 +16,7 @@
 #include "dama/recon/stages.h"
 #include "dama/recon/visual_hull.h"
 #include "dama/render/mesh_renderer.h"
+#include "dama/render/rasterize.h"
 #include "support/test_support.h"
 
 using namespace dama;
@@ -98,7 +99,8 @@ struct Fit {
   double train_l1 = 0;        // mean |render − image| over the training views
 };
 
-Fit fit(const recon::Stage3Config& cfg, double skin_radius = kBodyRadius) {
+Fit fit(const recon::Stage3Config& cfg, double skin_radius = kBodyRadius,
+        at::Device device = at::kCPU) {
   const model::PosedRig rig = sphere_rig();
   const auto cap = garment_cap();
   const recon::TrainingData data = render_scene(rig, cap, skin_radius);
@@ -109,6 +111,7 @@ Fit fit(const recon::Stage3Config& cfg, double skin_radius = kBodyRadius) {
   ctx.posed = rig;
   ctx.canonical = rig;
   ctx.checkpoints = &checkpoints;
+  recon::place_loops_on(ctx, device);
   recon::LiftedLabels lifted;
   const auto nf = rig.surface.faces.size(0);
   lifted.gaussians =
@@ -167,6 +170,22 @@ TEST(Stage3, GarmentReachesItsSurfaceAndLeavesNoHoleWhenRemoved) {
   const Fit f = fit(cfg);
   EXPECT_LE(f.garment_median_mm, 3.0);
   EXPECT_EQ(holes_without(f.avatar, "upper"), 0);
+}
+
+TEST(Stage3, OnACudaDeviceTheFitIsTheCpuFitAndComesBackToTheCpu) {
+  if (!render::cuda_kernels_built() || !torch::cuda::is_available())
+    GTEST_SKIP() << "no CUDA device (this build's kernels or libtorch lack one)";
+  const recon::Stage3Config cfg = recon::preset_config("test").stage3;
+  const Fit cpu = fit(cfg);
+  const Fit cuda = fit(cfg, kBodyRadius, at::Device(at::kCUDA, 0));
+  for (const auto& layer : cuda.avatar.layers) {
+    EXPECT_TRUE(layer.gaussians.face_id.is_cpu()) << layer.name;
+    EXPECT_TRUE(layer.gaussians.features.is_cpu()) << layer.name;
+    EXPECT_FALSE(layer.gaussians.offset_raw.requires_grad()) << layer.name;
+  }
+  // Float sums in another order, over a few hundred steps: the same fit within noise.
+  EXPECT_NEAR(cuda.garment_median_mm, cpu.garment_median_mm, 0.5);
+  EXPECT_NEAR(cuda.train_l1, cpu.train_l1, 0.1 * cpu.train_l1);
 }
 
 TEST(Stage3, JointColoursLowerTheColourErrorOfTheComposite) {

@@ -634,6 +634,29 @@ TEST(Rasterize, BadInputNamesTheField) {
 
 // Runs where this build has the CUDA kernels and libtorch sees a CUDA device (a CUDA libtorch on a
 // GPU machine: scripts/device_check.sh); skipped elsewhere.
+TEST(Rasterize, DevicesAreSelectedByNameAndAnUnusableOneIsRefusedWithItsReason) {
+  using dama::render::select_device;
+  EXPECT_EQ(select_device("cpu"), at::Device(at::kCPU));
+  const bool cuda = dama::render::cuda_kernels_built() && torch::cuda::is_available();
+  EXPECT_EQ(select_device("auto"), cuda ? at::Device(at::kCUDA, 0) : at::Device(at::kCPU));
+  EXPECT_DAMA_ERROR(select_device("gpu"), "--device: 'gpu' is not a device: cpu, cuda, cuda:N");
+  EXPECT_DAMA_ERROR(select_device("cuda:x", "device"), "device: 'cuda:x' is not a device");
+  EXPECT_DAMA_ERROR(select_device("cuda:"), "is not a device");
+  EXPECT_DAMA_ERROR(select_device("CPU"), "is not a device");
+  EXPECT_DAMA_ERROR(select_device("cuda:99999"), "is not a device");
+  const std::string lacking = !dama::render::cuda_kernels_built() ? "this build has no CUDA kernels"
+                              : !torch::cuda::is_available()      ? "libtorch sees no CUDA device"
+                                                                  : "";
+  if (lacking.empty()) {
+    EXPECT_EQ(select_device("cuda"), at::Device(at::kCUDA, 0));
+    EXPECT_DAMA_ERROR(select_device("cuda:" + std::to_string(torch::cuda::device_count())),
+                      "CUDA device");
+  } else {
+    EXPECT_DAMA_ERROR(select_device("cuda"), "--device: cuda: " + lacking);
+    EXPECT_DAMA_ERROR(select_device("cuda:1"), "cuda:1: " + lacking);
+  }
+}
+
 TEST(Rasterize, CudaTensorsGiveTheCpuImageAndGradients) {
   if (!dama::render::cuda_kernels_built()) GTEST_SKIP() << "built without the CUDA kernels";
   if (!torch::cuda::is_available()) GTEST_SKIP() << "no CUDA device visible to libtorch";

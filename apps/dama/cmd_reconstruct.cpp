@@ -7,7 +7,7 @@
 namespace {
 
 struct Args {
-  std::string data, out, preset = "fast", config, body_model, mean_param, method;
+  std::string data, out, preset = "fast", config, body_model, mean_param, method, device = "auto";
   bool resume = false;
   int seed = -1;
 };
@@ -26,6 +26,9 @@ void setup(CLI::App& cmd) {
                  "positive (default) | signed | free (Table 3 ablation)");
   cmd.add_option("--method", args->method, "dama (default) | 2dgs (the plain 2DGS baseline)");
   cmd.add_option("--seed", args->seed, "random seed (default: the config's, 0)");
+  cmd.add_option("--device", args->device,
+                 "cpu | cuda | cuda:N | auto (default: the first CUDA device where this build and "
+                 "its libtorch have CUDA, else cpu): where the optimisation loops run");
   cmd.add_flag("--resume", args->resume,
                "continue an interrupted run in --out from its checkpoints");
   cmd.callback([args] {
@@ -42,6 +45,7 @@ void setup(CLI::App& cmd) {
     if (args->seed >= 0) o.config.seed = static_cast<std::uint64_t>(args->seed);
     o.body_model_path = args->body_model;
     o.resume = args->resume;
+    o.device = args->device;
     const auto summary = dama::recon::reconstruct(o);
     std::string times;
     for (const auto& [stage, seconds] : summary.stage_seconds) {

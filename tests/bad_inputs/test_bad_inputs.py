@@ -249,6 +249,8 @@ CASES = [
     ("unknown preset", lambda c: ["reconstruct", "--preset", "slow", "--data", c.data, "--out", c.out], "unknown preset 'slow'"),
     ("unknown mean parameterisation", lambda c: rec(c, "--mean-param", "wobbly"), "'mean_param' must be"),
     ("unknown method", lambda c: rec(c, "--method", "nerf"), "'method' must be"),
+    ("unknown device", lambda c: rec(c, "--device", "gpu"), "--device: 'gpu' is not a device: cpu, cuda, cuda:N or auto"),
+    ("device index not a number", lambda c: rec(c, "--device", "cuda:first"), "'cuda:first' is not a device"),
     ("out inside the dataset", lambda c: ["reconstruct", "--preset", "test", "--data", c.data, "--out", c.data / "avatar"], "inside"),
     ("data missing", lambda c: ["reconstruct", "--data", c.dir / "none", "--out", c.out], "none"),
     # avatars

@@ -149,7 +149,7 @@ RefineReport refine_layer(avatar::LayeredAvatar& avatar, int layer,
     bar.update(it + 1, {{"loss", loss.item<double>()}});
   }
   bar.finish();
-  recon::detach_all(opt.groups());
+  recon::detach_to_cpu(opt.groups());
   report.loss_after = all_views_loss();
   report.iterations = o.iterations;
   {

@@ -76,22 +76,45 @@ at::Tensor offsets(const AnchoredGaussians& g, const AnchorSurface& s) {
   return {};
 }
 
-AnchoredGaussians select_gaussians(const AnchoredGaussians& g, const at::Tensor& idx) {
+namespace {
+
+at::Tensor on(const at::Tensor& t, at::Device device) {
+  return t.defined() ? t.to(device) : t;
+}
+
+// `f` applied to each tensor of `g` (undefined ones included).
+template <class F>
+AnchoredGaussians map_tensors(const AnchoredGaussians& g, F f) {
   AnchoredGaussians out;
   out.mean_param = g.mean_param;
-  auto pick = [&](const at::Tensor& t) {
-    return t.defined() ? t.detach().index_select(0, idx).clone() : t;
-  };
-  out.face_id = pick(g.face_id);
-  out.bary_logits = pick(g.bary_logits);
-  out.offset_raw = pick(g.offset_raw);
-  out.offset_base = pick(g.offset_base);
-  out.local_xyz = pick(g.local_xyz);
-  out.rot_rel = pick(g.rot_rel);
-  out.log_scale = pick(g.log_scale);
-  out.opacity_logit = pick(g.opacity_logit);
-  out.features = pick(g.features);
+  out.face_id = f(g.face_id);
+  out.bary_logits = f(g.bary_logits);
+  out.offset_raw = f(g.offset_raw);
+  out.offset_base = f(g.offset_base);
+  out.local_xyz = f(g.local_xyz);
+  out.rot_rel = f(g.rot_rel);
+  out.log_scale = f(g.log_scale);
+  out.opacity_logit = f(g.opacity_logit);
+  out.features = f(g.features);
   return out;
+}
+
+}  // namespace
+
+AnchorSurface to_device(const AnchorSurface& s, at::Device device) {
+  return {on(s.vertices, device),   on(s.faces, device),        on(s.vertex_normals, device),
+          on(s.face_quats, device), on(s.face_centres, device), on(s.delta_min, device)};
+}
+
+AnchoredGaussians to_device(const AnchoredGaussians& g, at::Device device) {
+  return map_tensors(g,
+                     [&](const at::Tensor& t) { return on(t.defined() ? t.detach() : t, device); });
+}
+
+AnchoredGaussians select_gaussians(const AnchoredGaussians& g, const at::Tensor& idx) {
+  return map_tensors(g, [&](const at::Tensor& t) {
+    return t.defined() ? t.detach().index_select(0, idx).clone() : t;
+  });
 }
 
 at::Tensor surface_points(const AnchoredGaussians& g, const AnchorSurface& s) {

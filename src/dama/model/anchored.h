@@ -54,6 +54,12 @@ struct GaussianGeometry {
   at::Tensor opacities;  // (N)
 };
 
+// The same tensors on `device` (themselves where they are there already). The surface keeps its
+// autograd graph (a posed body whose pose is optimised on another device); the Gaussians come
+// detached, ready to be an optimiser's leaves there.
+AnchorSurface to_device(const AnchorSurface& surface, at::Device device);
+AnchoredGaussians to_device(const AnchoredGaussians& g, at::Device device);
+
 // The Gaussians at idx ((K) int64), every tensor copied and detached.
 AnchoredGaussians select_gaussians(const AnchoredGaussians& g, const at::Tensor& idx);
 

@@ -11,15 +11,17 @@ namespace dama::recon {
 
 avatar::LayeredAvatar fit_plain_2dgs(const StageContext& ctx, const Stage3Config& cfg,
                                      int iterations) {
-  const auto& surface = ctx.posed.surface;
+  const at::Device device = ctx.loop.device;
+  const auto& surface = ctx.loop.posed;
   model::InitOptions init;
   init.mean_param = model::MeanParam::kFree;
   init.copies_per_face = cfg.copies_garment;
   init.scale_factor = 1.0f / std::sqrt(static_cast<float>(cfg.copies_garment));
   init.feature_value = 0.5f;
   init.opacity = 0.5f;  // 2DGS starts semi-transparent and learns opacity
-  auto g = model::init_on_faces(at::arange(surface.faces.size(0), at::kLong), surface,
+  auto g = model::init_on_faces(at::arange(surface.faces.size(0), at::kLong), ctx.posed.surface,
                                 ctx.posed.face_half_extents, init);
+  g = model::to_device(g, device);
   const double pos_lr = cfg.lr_position * ctx.data->rig_radius;
   std::vector<ParamGroup> groups = position_groups(g, pos_lr);
   groups.insert(groups.end(), {{"rot_rel", &g.rot_rel, cfg.lr_rotation},
@@ -33,9 +35,8 @@ avatar::LayeredAvatar fit_plain_2dgs(const StageContext& ctx, const Stage3Config
     ProgressBar bar("2DGS baseline", iterations);
     for (int it = start; it < iterations; ++it) {
       Rng rng = iteration_rng(ctx.seed, 500, it);
-      const View& view =
-          ctx.data->train[rng.integer(0, static_cast<std::int64_t>(ctx.data->train.size()) - 1)];
-      const auto bg = random_vector(rng, 3);
+      const View& view = draw_training_view(ctx, rng);
+      const auto bg = random_vector(rng, 3, device);
       const auto w = model::to_world(g, surface);
       render::RasterSettings rs;
       rs.background = bg;
@@ -53,11 +54,11 @@ avatar::LayeredAvatar fit_plain_2dgs(const StageContext& ctx, const Stage3Config
         ctx.checkpoints->save("baseline_2dgs", it + 1, opt);
     }
     bar.finish();
-    detach_all(groups);
+    detach_to_cpu(groups);
     ctx.checkpoints->save_finished("baseline_2dgs", named);
   }
   avatar::LayeredAvatar out;
-  out.layers.push_back({"2dgs", kBackground, std::move(g)});
+  out.layers.push_back({"2dgs", kBackground, model::to_device(g, at::kCPU)});
   return out;
 }
 

@@ -487,10 +487,10 @@ BodyRefinement refine_body(const std::vector<View>& views, const body::BodyModel
         checkpoints->save("body", it + 1, opt);
     }
     bar.finish();
-    detach_all(groups);
+    detach_to_cpu(groups);
     if (checkpoints) checkpoints->save_finished("body", finished);
   }
-  detach_all(groups);
+  detach_to_cpu(groups);
 
   // A refined body may not cross itself more than the given one did.
   out.self_intersections_given = self_intersections(model, given);

@@ -48,7 +48,7 @@ bool Checkpointer::restore_finished(
   if (!resume_ || !fs::exists(path)) return false;
   torch::serialize::InputArchive ar;
   try {
-    ar.load_from(path.string());
+    ar.load_from(path.string(), at::kCPU);
     for (const auto& [name, t] : tensors) {
       at::Tensor value;
       ar.read(name, value);
@@ -67,7 +67,9 @@ int Checkpointer::restore(const std::string& stage, StageOptimizer& optimizer) c
   torch::serialize::InputArchive ar;
   at::Tensor iteration;
   try {
-    ar.load_from(path.string());
+    // Parameters and Adam's moments onto the device the stage runs on, whichever it ran on.
+    const auto& groups = optimizer.groups();
+    ar.load_from(path.string(), groups.empty() ? at::kCPU : groups.front().tensor->device());
     ar.read("iteration", iteration);
     at::NoGradGuard no_grad;
     for (const auto& g : optimizer.groups()) {
@@ -92,7 +94,7 @@ void Checkpointer::save(const std::string& stage, int next_iteration,
                         StageOptimizer& optimizer) const {
   torch::serialize::OutputArchive ar;
   ar.write("iteration", at::tensor(static_cast<std::int64_t>(next_iteration)));
-  for (const auto& g : optimizer.groups()) ar.write(g.name, g.tensor->detach());
+  for (const auto& g : optimizer.groups()) ar.write(g.name, g.tensor->detach().cpu());
   torch::serialize::OutputArchive opt;
   optimizer.adam().save(opt);
   ar.write("optimizer", opt);
@@ -103,7 +105,7 @@ void Checkpointer::save_finished(
     const std::string& stage,
     const std::vector<std::pair<std::string, at::Tensor*>>& tensors) const {
   torch::serialize::OutputArchive ar;
-  for (const auto& [name, t] : tensors) ar.write(name, t->detach());
+  for (const auto& [name, t] : tensors) ar.write(name, t->detach().cpu());
   write_atomic(dir_ / (stage + ".done.pt"), [&](const fs::path& tmp) { ar.save_to(tmp.string()); });
   std::error_code ec;
   fs::remove(dir_ / (stage + ".pt"), ec);

@@ -35,12 +35,13 @@ class StageOptimizer {
   std::unique_ptr<torch::optim::Adam> adam_;
 };
 
-// checkpoints/<stage>.pt (in progress) and checkpoints/<stage>.done.pt (finished), atomic.
+// checkpoints/<stage>.pt (in progress) and checkpoints/<stage>.done.pt (finished), atomic; their
+// tensors are written from the CPU, so a run resumes on any device.
 class Checkpointer {
  public:
   Checkpointer(std::filesystem::path dir, bool resume);
 
-  // Finished stage: restores its tensors and returns true (resume only).
+  // Finished stage: restores its tensors (on the CPU) and returns true (resume only).
   bool restore_finished(const std::string& stage,
                         const std::vector<std::pair<std::string, at::Tensor*>>& tensors) const;
   // Stage in progress: restores parameters and optimiser, returns the next iteration (0: fresh).

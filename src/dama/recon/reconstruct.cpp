@@ -18,6 +18,7 @@
 #include "dama/io/npz.h"
 #include "dama/recon/body_refinement.h"
 #include "dama/recon/stages.h"
+#include "dama/render/rasterize.h"
 
 namespace fs = std::filesystem;
 
@@ -172,6 +173,7 @@ void refine_body_fit(const TrainingData& data, const model::BodyRig& rig, const 
 
 ReconstructSummary reconstruct(const ReconstructOptions& o) {
   ReconstructSummary summary;
+  const at::Device device = render::select_device(o.device);
   check_output(o);
   const OutputLock lock(o.out);
   const io::Dataset dataset = io::read_dataset(o.data);
@@ -197,10 +199,11 @@ ReconstructSummary reconstruct(const ReconstructOptions& o) {
   ctx.seed = o.config.seed;
   ctx.checkpoints = &checkpoints;
   ctx.checkpoint_every = std::max(1, o.config.checkpoint_every);
+  place_loops_on(ctx, device);
   log_info("reconstruct: ", data.train.size(), " training / ", data.test.size(), " test views at ",
            data.train.front().camera.width, "x", data.train.front().camera.height, ", ",
            rig.fine.num_faces(), " anchor faces, preset ", o.config.preset,
-           ", mean parameterisation ", o.config.mean_param);
+           ", mean parameterisation ", o.config.mean_param, ", on ", device.str());
 
   avatar::LayeredAvatar avatar;
   if (o.config.method == "2dgs") {

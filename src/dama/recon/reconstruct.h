@@ -15,6 +15,8 @@ struct ReconstructOptions {
   ReconConfig config;
   std::string body_model_path;  // overrides scene.json's body.model_path when set
   bool resume = false;          // continue a killed run in `out` (checkpoints/)
+  // Where the optimisation loops run: cpu, cuda, cuda:N or auto (render::select_device).
+  std::string device = "auto";
 };
 
 struct ReconstructSummary {

@@ -29,19 +29,23 @@ at::Tensor face_neighbours(const at::Tensor& centres, int k) {
 
 LiftedLabels lift_labels(const StageContext& ctx, const Stage1Config& cfg,
                          const std::string& mean_param) {
-  const auto& surface = ctx.posed.surface;
-  const std::int64_t nf = surface.faces.size(0);
+  const at::Device device = ctx.loop.device;
+  const std::int64_t nf = ctx.posed.surface.faces.size(0);
   const auto all_faces = at::arange(nf, at::kLong);
   model::InitOptions init;
   init.feature_channels = kClasses;
   init.feature_value = -5.f;
   LiftedLabels out;
   auto& seg = out.gaussians;
-  seg = model::init_on_faces(all_faces, surface, ctx.posed.face_half_extents, init);
+  seg = model::init_on_faces(all_faces, ctx.posed.surface, ctx.posed.face_half_extents, init);
   seg.features.select(1, kSkin - 1).fill_(5.f);
-  seg = model::convert_mean_param(seg, surface, model::mean_param_from_string(mean_param));
-  const model::GaussianGeometry body = model::face_surfels(surface, ctx.posed.face_half_extents);
-  const auto neighbours = face_neighbours(surface.face_centres, cfg.neighbours);
+  seg =
+      model::convert_mean_param(seg, ctx.posed.surface, model::mean_param_from_string(mean_param));
+  seg = model::to_device(seg, device);
+  const auto& surface = ctx.loop.posed;
+  const model::GaussianGeometry body = model::face_surfels(surface, ctx.loop.face_half_extents);
+  const auto neighbours =
+      face_neighbours(ctx.posed.surface.face_centres, cfg.neighbours).to(device);
 
   const double pos_lr = cfg.lr_position * ctx.data->rig_radius;
   std::vector<ParamGroup> groups = position_groups(seg, pos_lr);
@@ -57,16 +61,15 @@ LiftedLabels lift_labels(const StageContext& ctx, const Stage1Config& cfg,
     ProgressBar bar("stage 1: label lifting", cfg.iterations);
     for (int it = start; it < cfg.iterations; ++it) {
       Rng rng = iteration_rng(ctx.seed, 1, it);
-      const View& view =
-          ctx.data->train[rng.integer(0, static_cast<std::int64_t>(ctx.data->train.size()) - 1)];
-      const auto body_labels = random_vector(rng, kClasses);
+      const View& view = draw_training_view(ctx, rng);
+      const auto body_labels = random_vector(rng, kClasses, device);
       const auto r =
           render::rasterize(make_splats({model::to_world(seg, surface), body},
                                         {at::softmax(seg.features, 1),
                                          body_labels.view({1, kClasses}).expand({nf, kClasses})}),
                             view.camera);
       const auto l_c = (r.features - one_hot_labels(view.mask)).abs().mean();
-      const auto l_s = losses::scale_prior(seg.log_scale, ctx.posed.face_half_extents);
+      const auto l_s = losses::scale_prior(seg.log_scale, ctx.loop.face_half_extents);
       const auto l_n = depth_normal_loss(r, view.camera);
       auto loss = cfg.lambda_color * l_c + cfg.lambda_scale * l_s + cfg.lambda_normal * l_n;
       if (it >= smooth_from)
@@ -80,11 +83,11 @@ LiftedLabels lift_labels(const StageContext& ctx, const Stage1Config& cfg,
         ctx.checkpoints->save("stage1", it + 1, opt);
     }
     bar.finish();
-    for (const auto& g : groups) g.tensor->requires_grad_(false);
+    detach_to_cpu(groups);
     ctx.checkpoints->save_finished("stage1", finished);
   }
-  for (const auto& g : groups) g.tensor->requires_grad_(false);
-  out.face_labels = seg.features.detach().argmax(1) + 1;
+  seg = model::to_device(seg, at::kCPU);
+  out.face_labels = seg.features.argmax(1) + 1;
   return out;
 }
 

@@ -160,10 +160,12 @@ at::Tensor scale_loss(const Stage3Config& cfg, const LayerState& layer) {
   return cfg.lambda_aniso * losses::anisotropy_loss(at::exp(log_scale), 1.0);
 }
 
-void fit_one_layer(const StageContext& ctx, const Stage3Config& cfg, LayerState& layer,
-                   const std::vector<const model::AnchoredGaussians*>& others) {
+// On ctx.loop.device: `layer` is there, the others are copied there.
+void fit_layer_on_device(const StageContext& ctx, const Stage3Config& cfg, LayerState& layer,
+                         const std::vector<const model::AnchoredGaussians*>& others) {
   auto& g = layer.g;
-  const auto& surface = ctx.posed.surface;
+  const at::Device device = ctx.loop.device;
+  const auto& surface = ctx.loop.posed;
   const std::string stage = "stage3_" + label_name(layer.label);
   const double pos_lr = cfg.lr_position * ctx.data->rig_radius;
   std::vector<ParamGroup> groups = position_groups(g, pos_lr, "", cfg.decay_position);
@@ -176,25 +178,25 @@ void fit_one_layer(const StageContext& ctx, const Stage3Config& cfg, LayerState&
   std::vector<model::GaussianGeometry> other_geometry;
   std::int64_t other_count = 0;
   for (const auto* o : others) {
-    other_geometry.push_back(model::to_world(*o, surface));
+    other_geometry.push_back(model::to_world(model::to_device(*o, device), surface));
     other_count += o->size();
   }
   const bool priors = layer.label != kHair || cfg.hair_priors;
-  const auto canonical_centres = ctx.canonical.surface.face_centres.index_select(0, g.face_id);
+  const auto canonical_centres = ctx.loop.canonical.face_centres.index_select(0, g.face_id);
   StageOptimizer opt(groups, cfg.iterations_per_layer);
   const int start = ctx.checkpoints->restore(stage, opt);
   ProgressBar bar("stage 3: layer " + label_name(layer.label), cfg.iterations_per_layer);
   for (int it = start; it < cfg.iterations_per_layer; ++it) {
     Rng rng = iteration_rng(ctx.seed, 300 + layer.label, it);
-    const View& view =
-        ctx.data->train[rng.integer(0, static_cast<std::int64_t>(ctx.data->train.size()) - 1)];
-    const auto bg = random_vector(rng, 3);
+    const View& view = draw_training_view(ctx, rng);
+    const auto bg = random_vector(rng, 3, device);
     std::vector<model::GaussianGeometry> parts = {model::to_world(g, surface)};
     parts.insert(parts.end(), other_geometry.begin(), other_geometry.end());
-    const auto own = at::cat({g.features, at::ones({g.size(), 1})}, 1);
-    const auto hidden = at::cat({bg, at::zeros({1})}).view({1, 4}).expand({other_count, 4});
+    const auto own = at::cat({g.features, at::ones({g.size(), 1}, bg.options())}, 1);
+    const auto bg_hidden = at::cat({bg, at::zeros({1}, bg.options())});
+    const auto hidden = bg_hidden.view({1, 4}).expand({other_count, 4});
     render::RasterSettings rs;
-    rs.background = at::cat({bg, at::zeros({1})});
+    rs.background = bg_hidden;
     const auto r = render::rasterize(make_splats(parts, {own, hidden}), view.camera, rs);
     const auto in_layer = (covered_labels(view) == layer.label).unsqueeze(2);
     const auto target_rgb =
@@ -205,8 +207,8 @@ void fit_one_layer(const StageContext& ctx, const Stage3Config& cfg, LayerState&
     auto loss = cfg.lambda_color * l_c + cfg.lambda_mask * l_m + l_s +
                 cfg.lambda_normal * depth_normal_loss(r, view.camera);
     if (priors) {
-      const auto anchor = cfg.distance_on_surface ? model::surface_points(g, ctx.canonical.surface)
-                                                  : model::means(g, ctx.canonical.surface);
+      const auto anchor = cfg.distance_on_surface ? model::surface_points(g, ctx.loop.canonical)
+                                                  : model::means(g, ctx.loop.canonical);
       loss = loss + cfg.lambda_distance * losses::canonical_distance(anchor, canonical_centres) +
              cfg.lambda_rotation * losses::rotation_prior(g.rot_rel);
     }
@@ -220,15 +222,27 @@ void fit_one_layer(const StageContext& ctx, const Stage3Config& cfg, LayerState&
       ctx.checkpoints->save(stage, it + 1, opt);
   }
   bar.finish();
-  detach_all(groups);
+  detach_to_cpu(groups);
   ctx.checkpoints->save_finished(stage, named_tensors(groups));
 }
 
-// The body of the joint step: pose offsets from ctx.body and the surface they pose.
+void fit_one_layer(const StageContext& ctx, const Stage3Config& cfg, LayerState& layer,
+                   const std::vector<const model::AnchoredGaussians*>& others) {
+  layer.g = model::to_device(layer.g, ctx.loop.device);
+  fit_layer_on_device(ctx, cfg, layer, others);
+  layer.g = model::to_device(layer.g, at::kCPU);
+}
+
+// The body of the joint step: pose offsets from ctx.body (on the loops' device, beside the
+// other parameters) and the surface they pose (on the CPU, where the rig is).
 struct JointBody {
-  BodyDeltas deltas{at::zeros({kRefinedJoints, 3}), at::zeros({3}), at::Tensor()};
+  explicit JointBody(at::Device device)
+      : deltas{at::zeros({kRefinedJoints, 3}, at::device(device)),
+               at::zeros({3}, at::device(device)), at::Tensor()} {}
+  BodyDeltas deltas;
+  BodyDeltas on_cpu() const { return {deltas.rotations.cpu(), deltas.translation.cpu(), {}}; }
   model::AnchorSurface surface(const StageContext& ctx) const {
-    const auto v = offset_body_vertices(ctx.rig->fine, *ctx.body, deltas);
+    const auto v = offset_body_vertices(ctx.rig->fine, *ctx.body, on_cpu());
     return model::surface_from_vertices(*ctx.rig, v, v.slice(0, 0, ctx.rig->coarse.num_vertices()))
         .surface;
   }
@@ -238,13 +252,11 @@ struct JointBody {
   }
 };
 
-// `fixed`: drawn in the composite with their colours, not optimised (the skin under garments).
-// With cfg.joint_body the body's pose moves too; returns its offsets from ctx.body (else none).
-std::optional<BodyDeltas> refine_jointly(const StageContext& ctx, const Stage3Config& cfg,
-                                         std::vector<LayerState>& layers,
-                                         const std::vector<LayerState>& fixed) {
-  if (cfg.joint_iterations <= 0) return std::nullopt;
-  const auto& surface = ctx.posed.surface;
+// On ctx.loop.device: `layers` are there, `fixed` is copied there.
+std::optional<BodyDeltas> refine_jointly_on_device(const StageContext& ctx, const Stage3Config& cfg,
+                                                   std::vector<LayerState>& layers,
+                                                   const std::vector<LayerState>& fixed) {
+  const at::Device device = ctx.loop.device;
   const double pos_lr = cfg.lr_position * ctx.data->rig_radius;
   std::vector<ParamGroup> groups;
   for (auto& l : layers) {
@@ -256,7 +268,7 @@ std::optional<BodyDeltas> refine_jointly(const StageContext& ctx, const Stage3Co
   }
   if (groups.empty()) return std::nullopt;
   const bool move_body = cfg.joint_body && ctx.body != nullptr;
-  JointBody body;
+  JointBody body(device);
   if (move_body) {
     // Decayed, so that the body settles before the garments' last steps.
     groups.push_back({"body_rotations", &body.deltas.rotations, cfg.joint_body_lr_pose, true});
@@ -277,35 +289,38 @@ std::optional<BodyDeltas> refine_jointly(const StageContext& ctx, const Stage3Co
   }
   const auto result = [&]() -> std::optional<BodyDeltas> {
     if (!move_body) return std::nullopt;
-    return body.deltas;
+    return body.on_cpu();
   };
   if (ctx.checkpoints->restore_finished("stage3_joint", named_tensors(groups))) return result();
   StageOptimizer opt(groups, cfg.joint_iterations);
   const int start = ctx.checkpoints->restore("stage3_joint", opt);
   constexpr int kClasses = kNumLabels - 1;
+  std::vector<LayerState> fixed_here;
+  for (const auto& l : fixed) fixed_here.push_back({l.label, model::to_device(l.g, device)});
   std::vector<const LayerState*> drawn;
   for (const auto& l : layers) drawn.push_back(&l);
-  for (const auto& l : fixed) drawn.push_back(&l);
+  for (const auto& l : fixed_here) drawn.push_back(&l);
   std::vector<at::Tensor> onehots;
   for (const auto* l : drawn) {
-    onehots.push_back(
-        at::one_hot(at::full({l->g.size()}, l->label - 1, at::kLong), kClasses).to(at::kFloat));
+    const auto label = at::full({l->g.size()}, l->label - 1, at::dtype(at::kLong).device(device));
+    onehots.push_back(at::one_hot(label, kClasses).to(at::kFloat));
   }
   ProgressBar bar("stage 3: joint refinement", cfg.joint_iterations);
   for (int it = start; it < cfg.joint_iterations; ++it) {
     Rng rng = iteration_rng(ctx.seed, 399, it);
-    const View& view =
-        ctx.data->train[rng.integer(0, static_cast<std::int64_t>(ctx.data->train.size()) - 1)];
-    const auto bg = random_vector(rng, 3);
+    const View& view = draw_training_view(ctx, rng);
+    const auto bg = random_vector(rng, 3, device);
     std::vector<model::GaussianGeometry> parts;
     std::vector<at::Tensor> features;
-    const model::AnchorSurface posed = move_body ? body.surface(ctx) : surface;
+    // The body is posed on the CPU (its rig is there), its surface moved here with its graph.
+    const model::AnchorSurface posed =
+        move_body ? model::to_device(body.surface(ctx), device) : ctx.loop.posed;
     for (std::size_t i = 0; i < drawn.size(); ++i) {
       parts.push_back(model::to_world(drawn[i]->g, posed));
       features.push_back(at::cat({drawn[i]->g.features, onehots[i]}, 1));
     }
     render::RasterSettings rs;
-    rs.background = at::cat({bg, at::zeros({kClasses})});
+    rs.background = at::cat({bg, at::zeros({kClasses}, bg.options())});
     const auto r = render::rasterize(make_splats(parts, features), view.camera, rs);
     const auto l_c = (r.features.slice(2, 0, 3) - on_background(view, bg)).abs().mean();
     const auto target_labels =
@@ -324,9 +339,21 @@ std::optional<BodyDeltas> refine_jointly(const StageContext& ctx, const Stage3Co
       ctx.checkpoints->save("stage3_joint", it + 1, opt);
   }
   bar.finish();
-  detach_all(groups);
+  detach_to_cpu(groups);
   ctx.checkpoints->save_finished("stage3_joint", named_tensors(groups));
   return result();
+}
+
+// `fixed`: drawn in the composite with their colours, not optimised (the skin under garments).
+// With cfg.joint_body the body's pose moves too; returns its offsets from ctx.body (else none).
+std::optional<BodyDeltas> refine_jointly(const StageContext& ctx, const Stage3Config& cfg,
+                                         std::vector<LayerState>& layers,
+                                         const std::vector<LayerState>& fixed) {
+  if (cfg.joint_iterations <= 0) return std::nullopt;
+  for (auto& l : layers) l.g = model::to_device(l.g, ctx.loop.device);
+  const std::optional<BodyDeltas> moved = refine_jointly_on_device(ctx, cfg, layers, fixed);
+  for (auto& l : layers) l.g = model::to_device(l.g, at::kCPU);
+  return moved;
 }
 
 // Stacking bases of the seeded layers as the finished avatar will have them (the skin under

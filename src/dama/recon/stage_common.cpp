@@ -4,6 +4,7 @@
 
 #include <vector>
 
+#include "dama/core/error.h"
 #include "dama/losses/depth_normal.h"
 
 namespace dama::recon {
@@ -43,14 +44,29 @@ std::vector<std::pair<std::string, at::Tensor*>> named_tensors(
   return out;
 }
 
-void detach_all(const std::vector<ParamGroup>& groups) {
-  for (const auto& g : groups) *g.tensor = g.tensor->detach();
+void detach_to_cpu(const std::vector<ParamGroup>& groups) {
+  for (const auto& g : groups) *g.tensor = g.tensor->detach().cpu();
 }
 
-at::Tensor random_vector(Rng& rng, int n) {
+at::Tensor random_vector(Rng& rng, int n, at::Device device) {
   std::vector<float> v(n);
   for (auto& x : v) x = static_cast<float>(rng.uniform());
-  return at::tensor(v);
+  return at::tensor(v).to(device);
+}
+
+void place_loops_on(StageContext& ctx, at::Device device) {
+  LoopInputs& loop = ctx.loop;
+  loop.device = device;
+  loop.train.clear();
+  for (const View& v : ctx.data->train) loop.train.push_back(to_device(v, device));
+  loop.posed = model::to_device(ctx.posed.surface, device);
+  loop.canonical = model::to_device(ctx.canonical.surface, device);
+  loop.face_half_extents = ctx.posed.face_half_extents.to(device);
+}
+
+const View& draw_training_view(const StageContext& ctx, Rng& rng) {
+  require(!ctx.loop.train.empty(), "StageContext", "place_loops_on was not called");
+  return ctx.loop.train[rng.integer(0, static_cast<std::int64_t>(ctx.loop.train.size()) - 1)];
 }
 
 }  // namespace dama::recon

@@ -10,6 +10,7 @@
 #include "dama/core/rng.h"
 #include "dama/model/anchored.h"
 #include "dama/recon/optimisation.h"
+#include "dama/recon/stages.h"
 #include "dama/render/rasterize.h"
 
 namespace dama::recon {
@@ -35,10 +36,13 @@ std::vector<ParamGroup> position_groups(model::AnchoredGaussians& g, double lr,
 // (name, tensor) of each group, for the finished-stage checkpoints.
 std::vector<std::pair<std::string, at::Tensor*>> named_tensors(
     const std::vector<ParamGroup>& groups);
-// Replaces every group's tensor by its detached value (a stage is over).
-void detach_all(const std::vector<ParamGroup>& groups);
+// Replaces every group's tensor by its detached value on the CPU (a stage is over).
+void detach_to_cpu(const std::vector<ParamGroup>& groups);
 
-// n uniform values in [0,1): (n) float32 (random colours, random label vectors).
-at::Tensor random_vector(Rng& rng, int n);
+// n uniform values in [0,1): (n) float32 on `device` (random colours, random label vectors).
+at::Tensor random_vector(Rng& rng, int n, at::Device device = at::kCPU);
+
+// A training view drawn uniformly by `rng`, on ctx.loop.device.
+const View& draw_training_view(const StageContext& ctx, Rng& rng);
 
 }  // namespace dama::recon

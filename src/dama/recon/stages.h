@@ -13,8 +13,19 @@
 
 namespace dama::recon {
 
+// What the optimisation loops read at every iteration, on the device they run on.
+struct LoopInputs {
+  at::Device device{at::kCPU};
+  std::vector<View> train;     // the training views
+  model::AnchorSurface posed;  // the posed and canonical surfaces
+  model::AnchorSurface canonical;
+  at::Tensor face_half_extents;  // (Ff,2) of the posed body
+};
+
 // Everything a stage needs to know about the body: the rig posed as in the data, and the same
-// body in its canonical pose (for the canonical-space losses L_d and L_r).
+// body in its canonical pose (for the canonical-space losses L_d and L_r). The stages' own
+// tensors (and all of these) stay on the CPU; their optimisation loops run on loop.device and
+// bring their results back (place_loops_on fills `loop`).
 struct StageContext {
   const TrainingData* data = nullptr;
   const model::BodyRig* rig = nullptr;
@@ -24,7 +35,11 @@ struct StageContext {
   std::uint64_t seed = 0;
   const Checkpointer* checkpoints = nullptr;
   int checkpoint_every = 500;
+  LoopInputs loop;
 };
+
+// Copies what the loops read (ctx.data's training views, ctx.posed, ctx.canonical) to `device`.
+void place_loops_on(StageContext& ctx, at::Device device);
 
 // Stage 1: one anchored Gaussian per anchor face with K label logits (K = number of labels in
 // the label set, background excluded), lifted from the 2D masks.

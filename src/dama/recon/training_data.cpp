@@ -59,6 +59,11 @@ View resize_view(const View& view, int longest_side) {
   return out;
 }
 
+View to_device(const View& view, at::Device device) {
+  const auto on = [&](const at::Tensor& t) { return t.defined() ? t.to(device) : t; };
+  return {view.camera, on(view.rgb), on(view.mask), on(view.alpha)};
+}
+
 TrainingData load_training_data(const io::Dataset& dataset, int resolution) {
   TrainingData data;
   double radius = 0;

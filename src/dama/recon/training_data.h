@@ -33,6 +33,9 @@ double pixel_footprint(const std::vector<View>& views, geometry::Vec3 point);
 // Area-averaged RGB and alpha, pixel-centre (nearest) labels; K scaled with the image.
 View resize_view(const View& view, int longest_side);
 
+// The view's tensors on `device`.
+View to_device(const View& view, at::Device device);
+
 // Loads every view of `dataset` (resolution 0: keep the data's own size).
 TrainingData load_training_data(const io::Dataset& dataset, int resolution);
 

@@ -342,6 +342,33 @@ bool cuda_kernels_built() {
 #endif
 }
 
+at::Device select_device(const std::string& name, const std::string& source) {
+  const bool usable = cuda_kernels_built() && torch::cuda::is_available();
+  if (name == "auto") return usable ? at::Device(at::kCUDA, 0) : at::Device(at::kCPU);
+  if (name == "cpu") return at::kCPU;
+  int index = -1;
+  if (name == "cuda") {
+    index = 0;
+  } else if (name.rfind("cuda:", 0) == 0 && name.size() > 5 && name.size() <= 8 &&
+             name.find_first_not_of("0123456789", 5) == std::string::npos) {
+    index = std::stoi(name.substr(5));
+  }
+  require(index >= 0, source, "'" + name + "' is not a device: cpu, cuda, cuda:N or auto");
+  require(cuda_kernels_built(), source,
+          name +
+              ": this build has no CUDA kernels (configured without nvcc, or with "
+              "-DDAMA_CUDA=OFF; docs/rasterizer.md)");
+  require(torch::cuda::is_available(), source,
+          name +
+              ": libtorch sees no CUDA device (a CPU-only libtorch such as Debian's, or no GPU "
+              "and driver here)");
+  const auto count = static_cast<int>(torch::cuda::device_count());
+  require(
+      index < count, source,
+      name + ": libtorch sees " + std::to_string(count) + " CUDA device" + (count == 1 ? "" : "s"));
+  return {at::kCUDA, static_cast<at::DeviceIndex>(index)};
+}
+
 int64_t validate_splats(const Splats& s, const RasterSettings& settings) {
   require(s.means.defined(), "splats.means", "is undefined");
   require(s.means.dim() == 2 && s.means.size(1) == 3, "splats.means",

@@ -76,6 +76,12 @@ RasterStats raster_stats(const Splats& splats, const geometry::Camera& camera,
 // Creating CUDA tensors also needs a CUDA libtorch.
 bool cuda_kernels_built();
 
+// The device a command computes on, from its --device value (named `source` in errors): "cpu",
+// "cuda" (the first CUDA device), "cuda:N", or "auto" (the first CUDA device where this build
+// renders on it and libtorch sees one, else the CPU). Throws dama::Error for any other name and
+// for a CUDA device this build or this libtorch cannot use, saying which of the two it lacks.
+at::Device select_device(const std::string& name, const std::string& source = "--device");
+
 // Checks shapes, dtypes, devices and the background; throws dama::Error naming the offending
 // field ("splats.means", "settings.background", ...). Returns C.
 int64_t validate_splats(const Splats& splats, const RasterSettings& settings);
