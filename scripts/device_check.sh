@@ -1,15 +1,24 @@
 #!/usr/bin/env bash
-# The GPU checks of the CUDA rasterizer, as one short run on a machine with an NVIDIA GPU, nvcc,
-# CMake and a C++ compiler (none of dama's Debian libraries are needed): builds the kernels, the
-# standalone CPU kernels they are compared with, test_cuda_kernels and bench_cuda_rasterizer
-# (DAMA_KERNELS_ONLY=ON, no libtorch), runs the comparison and the benchmark, and writes
+# The GPU checks, as short runs on a machine with an NVIDIA GPU, nvcc, CMake, a C++ compiler and
+# PyTorch (a CUDA libtorch), in up to three phases:
+#   kernels  the CUDA rasterizer kernels, the standalone CPU kernels they are compared with,
+#            test_cuda_kernels and bench_cuda_rasterizer (DAMA_KERNELS_ONLY=ON, no libtorch):
+#            the comparison and the benchmark
+#   dama     all of dama against PyTorch's libtorch and the Debian libraries that
+#            scripts/device_deps.sh gathered into build-device-deps/ (carry it there), then the
+#            tests that compare CUDA with the CPU (Rasterize.*Cuda*, Stage3.*Cuda*)
+#   paper    a synthetic subject at 1024² (dama synth) and a timed `paper`-preset reconstruction
+#            of it with --device cuda (limit DAMA_DEVICE_PAPER_SECONDS, default 420), then dama eval
+# and writes
 #   $OUT/device_check.log    everything printed
 #   $OUT/device_check.json   {"kernels": <test_cuda_kernels --json>, "bench": <bench_cuda_rasterizer --json>,
-#                             "reconstruction": why it was not run}
-# Exit status: that of the kernel comparison (0 passed, 1 failed, 77 no GPU); 2 when the build fails.
-#   OUT=/tmp/out scripts/device_check.sh
+#                             "kernels_exit_status", "dama": <phase status>, "paper": <phase status,
+#                             seconds, metrics>}
+# Exit status: that of the kernel comparison (0 passed, 1 failed, 77 no GPU; 0 without that
+# phase); 2 when a build fails.
+#   OUT=/tmp/out scripts/device_check.sh [kernels] [dama] [paper]   (default: all three)
 set -uo pipefail
-cd "$(dirname "$0")/.."
+cd "$(dirname "$0")/.." || exit 2
 out="${OUT:-device_check_out}"
 mkdir -p "$out"
 log="$out/device_check.log"
@@ -21,28 +30,87 @@ say "device_check: $(date -u +%FT%TZ) on $(hostname)"
 nvidia-smi --query-gpu=name,driver_version,memory.total --format=csv,noheader 2>&1 | tee -a "$log"
 nvcc --version 2>&1 | tail -1 | tee -a "$log"
 
+if [ $# -eq 0 ]; then phases=(kernels dama paper); else phases=("$@"); fi
+has() { [[ " ${phases[*]} " == *" $1 "* ]]; }
 generator=()
 command -v ninja > /dev/null && generator=(-G Ninja)
-start=$(date +%s)
-if ! { cmake -S . -B "$build_dir" "${generator[@]}" -DCMAKE_BUILD_TYPE=Release -DDAMA_KERNELS_ONLY=ON \
-         -DCMAKE_CUDA_ARCHITECTURES="${DAMA_CUDA_ARCHITECTURES:-90}" &&
-       cmake --build "$build_dir" -j "$(nproc)"; } >> "$log" 2>&1; then
-  say "device_check: the build failed (the end of $log says why)"
-  tail -40 "$log"
-  exit 2
+exit_status=0
+kernels_status=null
+dama_status='"not run"'
+paper_status='"not run"'
+
+if has kernels; then
+  start=$(date +%s)
+  if ! { cmake -S . -B "$build_dir" "${generator[@]}" -DCMAKE_BUILD_TYPE=Release \
+           -DDAMA_KERNELS_ONLY=ON -DCMAKE_CUDA_ARCHITECTURES="${DAMA_CUDA_ARCHITECTURES:-90}" &&
+         cmake --build "$build_dir" -j "$(nproc)"; } >> "$log" 2>&1; then
+    say "device_check: the build of the kernels failed (the end of $log says why)"
+    tail -40 "$log"
+    exit 2
+  fi
+  say "device_check: kernels built in $(($(date +%s) - start)) s"
+  "$build_dir/test_cuda_kernels" --json "$out/kernels.json" 2>&1 | tee -a "$log"
+  kernels_status=${PIPESTATUS[0]}
+  exit_status=$kernels_status
+  "$build_dir/bench_cuda_rasterizer" --json "$out/bench.json" 2>&1 | tee -a "$log"
 fi
-say "device_check: built in $(($(date +%s) - start)) s"
 
-"$build_dir/test_cuda_kernels" --json "$out/kernels.json" 2>&1 | tee -a "$log"
-kernels_status=${PIPESTATUS[0]}
-"$build_dir/bench_cuda_rasterizer" --json "$out/bench.json" 2>&1 | tee -a "$log"
+deps="$PWD/${DAMA_DEVICE_DEPS:-build-device-deps}"
+full_dir="${DAMA_DEVICE_FULL_DIR:-build-device-full}"
+dama="$full_dir/apps/dama/dama"
+if has dama || has paper; then
+  export PATH="$deps/bin:$PATH" PKG_CONFIG_LIBDIR="$deps/lib/x86_64-linux-gnu/pkgconfig"
+  export LD_LIBRARY_PATH="$deps/lib/x86_64-linux-gnu:${LD_LIBRARY_PATH:-}"
+fi
+if has dama; then
+  torch_prefix="$(python3 -c 'import torch; print(torch.utils.cmake_prefix_path)' 2>> "$log")"
+  start=$(date +%s)
+  if [ ! -d "$deps" ]; then
+    dama_status='"not run: no build-device-deps/ (scripts/device_deps.sh, then carry it)"'
+  elif ! { cmake -S . -B "$full_dir" "${generator[@]}" -DCMAKE_BUILD_TYPE=Release \
+             -DCMAKE_PREFIX_PATH="$deps;$torch_prefix" -DDAMA_BUILD_BENCH=OFF -DDAMA_PYTHON=OFF \
+             -DCMAKE_CUDA_ARCHITECTURES="${DAMA_CUDA_ARCHITECTURES:-90}" &&
+           cmake --build "$full_dir" -j "$(nproc)" \
+             --target dama test_render_rasterize test_recon_stage3; } >> "$log" 2>&1; then
+    say "device_check: the build of dama failed (the end of $log says why)"
+    tail -60 "$log"
+    dama_status='"build failed"'
+    exit_status=2
+  else
+    say "device_check: dama built in $(($(date +%s) - start)) s"
+    "$full_dir/tests/test_render_rasterize" --gtest_filter='*Cuda*:*Device*' 2>&1 | tee -a "$log"
+    rasterize_status=${PIPESTATUS[0]}
+    "$full_dir/tests/test_recon_stage3" --gtest_filter='*Cuda*' 2>&1 | tee -a "$log"
+    dama_status="{\"rasterize_tests\": $rasterize_status, \"stage3_tests\": ${PIPESTATUS[0]}}"
+  fi
+fi
+if has paper; then
+  if [ ! -x "$dama" ]; then
+    paper_status='"not run: dama is not built (phase dama)"'
+  else
+    w="$out/paper"
+    rm -rf "$w/avatar"
+    [ -f "$w/data/scene.json" ] || "$dama" --quiet synth --subject 0 --res 1024 --fit-noise-deg 0 \
+      --fit-noise-shape 0 --fit-noise-transl 0 --out "$w/data" >> "$log" 2>&1
+    start=$(date +%s)
+    timeout "${DAMA_DEVICE_PAPER_SECONDS:-420}" "$dama" reconstruct --data "$w/data" \
+      --out "$w/avatar" --preset paper --device cuda 2>&1 | tr '\r' '\n' | tail -40 >> "$log"
+    rc=${PIPESTATUS[0]}
+    seconds=$(($(date +%s) - start))
+    say "device_check: paper preset at 1024², exit $rc after $seconds s"
+    metrics=null
+    if [ "$rc" = 0 ] && "$dama" eval --avatar "$w/avatar" --data "$w/data" >> "$log" 2>&1; then
+      metrics="$(cat "$w/avatar/metrics.json")"
+    fi
+    paper_status="{\"exit_status\": $rc, \"seconds\": $seconds, \"metrics\": $metrics}"
+  fi
+fi
 
-reconstruction="not run: the reconstruction has no --device yet, and this script builds the kernels alone (dama itself needs its Debian libraries there; docs/rasterizer.md)"
-say "device_check: paper-preset reconstruction $reconstruction"
 {
-  printf '{"kernels": %s, "bench": %s, "reconstruction": "%s", "kernels_exit_status": %d}\n' \
+  printf '{"kernels": %s, "bench": %s, "kernels_exit_status": %s, "dama": %s, "paper": %s}\n' \
     "$(cat "$out/kernels.json" 2> /dev/null || echo null)" \
-    "$(cat "$out/bench.json" 2> /dev/null || echo null)" "$reconstruction" "$kernels_status"
+    "$(cat "$out/bench.json" 2> /dev/null || echo null)" "$kernels_status" "$dama_status" \
+    "$paper_status"
 } > "$out/device_check.json"
 say "device_check: figures in $out/device_check.json"
-exit "$kernels_status"
+exit "$exit_status"

@@ -26,7 +26,8 @@ namespace fs = std::filesystem;
 
 py::dict reconstruct(const fs::path& data, const fs::path& out, const std::string& preset,
                      std::optional<py::dict> config, bool resume,
-                     std::optional<py::function> progress, const std::string& body_model_path) {
+                     std::optional<py::function> progress, const std::string& body_model_path,
+                     const std::string& device) {
   recon::ReconstructOptions o;
   o.data = data;
   o.out = out;
@@ -34,6 +35,7 @@ py::dict reconstruct(const fs::path& data, const fs::path& out, const std::strin
   if (config) o.config = recon::config_from_json(to_json(*config), o.config, "config");
   o.body_model_path = body_model_path;
   o.resume = resume;
+  o.device = device;
   PythonProgress observe(progress);
   recon::ReconstructSummary s;
   {
@@ -270,9 +272,10 @@ void bind_avatar(py::module_& m) {
   m.def("reconstruct", &reconstruct,
         "dama reconstruct: dataset → avatar directory. config: a dict overriding the preset "
         "(docs/reconstruction.md); progress(stage, done, total, values) is called between "
-        "iterations (raise from it, or press Ctrl-C, to stop; resume=True continues)",
+        "iterations (raise from it, or press Ctrl-C, to stop; resume=True continues); device: "
+        "cpu, cuda, cuda:N or auto, where the optimisation loops run",
         "data"_a, "out"_a, "preset"_a = "fast", "config"_a = py::none(), "resume"_a = false,
-        "progress"_a = py::none(), "body_model"_a = "");
+        "progress"_a = py::none(), "body_model"_a = "", "device"_a = "auto");
   m.def(
       "evaluate",
       [](const fs::path& avatar_dir, const fs::path& data, const std::string& lpips_model,

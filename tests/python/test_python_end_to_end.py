@@ -124,6 +124,8 @@ def test_bad_input_raises_dama_error_naming_it(run, tmp_path):
         dama.reconstruct(data, tmp_path / "a", preset="test", config={"stage3": {"nope": 1}})
     with pytest.raises(dama.Error, match="preset"):
         dama.reconstruct(data, tmp_path / "a", preset="slow")
+    with pytest.raises(dama.Error, match="'tpu' is not a device"):
+        dama.reconstruct(data, tmp_path / "a", preset="test", device="tpu")
     assert not (tmp_path / "a").exists()
     with pytest.raises(dama.Error, match="no layer 'cape'"):
         dama.Avatar.load(root / "py").layer("cape")

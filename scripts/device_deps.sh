@@ -1,0 +1,50 @@
+#!/usr/bin/env bash
+# Gathers the Debian libraries that dama builds against, but that a GPU machine's image lacks, into
+# one prefix (default build-device-deps/, about 25 MB) for the `run` tool to carry there:
+# headers, shared libraries with the non-system libraries they load, their CMake package files
+# and pkg-config files (relocated to the prefix), pkgconf itself and GoogleTest.
+# scripts/device_check.sh builds all of dama against it and a CUDA libtorch.
+#   scripts/device_deps.sh [PREFIX]
+set -euo pipefail
+cd "$(dirname "$0")/.."
+prefix="${1:-build-device-deps}"
+arch=x86_64-linux-gnu
+rm -rf "$prefix"
+mkdir -p "$prefix/include" "$prefix/lib/$arch/pkgconfig" "$prefix/lib/$arch/cmake" \
+  "$prefix/share/cmake" "$prefix/bin"
+
+for header in assimp nlohmann CLI gtest gmock stb nanoflann.hpp httplib.h zip.h zipconf.h jpeglib.h \
+  jmorecfg.h jerror.h zlib.h zconf.h; do
+  cp -r "/usr/include/$header" "$prefix/include/"
+done
+cp "/usr/include/$arch/jconfig.h" "$prefix/include/"
+cp -r "/usr/lib/$arch/cmake/assimp-5.2" "/usr/lib/$arch/cmake/GTest" "$prefix/lib/$arch/cmake/"
+cp -r /usr/share/cmake/CLI11 /usr/share/cmake/nlohmann_json "$prefix/share/cmake/"
+cp "/usr/lib/$arch/"lib{gtest,gtest_main,gmock,gmock_main}.a "$prefix/lib/$arch/"
+
+# The libraries dama links, their link-time names, and what they load that is not glibc, the GCC
+# runtime (on every machine that has a compiler).
+direct=(libzip.so libjpeg.so libassimp.so libcpp-httplib.so libz.so)
+system='^(libc|libm|libdl|libpthread|librt|libstdc\+\+|libgcc_s|ld-linux-x86-64)\.so'
+declare -A seen=()
+for lib in "${direct[@]}"; do
+  real="$(readlink -f "/usr/lib/$arch/$lib")"
+  cp -P "/usr/lib/$arch/$lib"* "$prefix/lib/$arch/"
+  while read -r name path; do
+    if [[ ! "$name" =~ $system ]] && [ -z "${seen[$name]:-}" ]; then
+      seen[$name]=1
+      cp -L "$path" "$prefix/lib/$arch/$name"
+    fi
+  done < <(ldd "$real" | awk '$3 ~ /^\// {print $1, $3}')
+done
+
+# pkg-config files at the prefix, without the private requirements (static linking only).
+# shellcheck disable=SC2016  # ${pcfiledir} is for pkg-config
+for pc in libzip cpp-httplib; do
+  sed -e 's|^prefix=/usr$|prefix=${pcfiledir}/../../..|' -e '/^Requires.private:/d' \
+    "/usr/lib/$arch/pkgconfig/$pc.pc" > "$prefix/lib/$arch/pkgconfig/$pc.pc"
+done
+cp /usr/bin/pkgconf "$prefix/bin/"
+ln -sf pkgconf "$prefix/bin/pkg-config"
+cp -L "$(ldd /usr/bin/pkgconf | awk '/libpkgconf/ {print $3}')" "$prefix/lib/$arch/"
+du -sh "$prefix"
