@@ -99,7 +99,7 @@ if has paper; then
     seconds=$(($(date +%s) - start))
     say "device_check: paper preset at 1024², exit $rc after $seconds s"
     metrics=null
-    if [ "$rc" = 0 ] && "$dama" eval --avatar "$w/avatar" --data "$w/data" >> "$log" 2>&1; then
+    if [ "$rc" = 0 ] && "$dama" eval --avatar "$w/avatar" --data "$w/data" --device cuda >> "$log" 2>&1; then
       metrics="$(cat "$w/avatar/metrics.json")"
     fi
     paper_status="{\"exit_status\": $rc, \"seconds\": $seconds, \"metrics\": $metrics}"

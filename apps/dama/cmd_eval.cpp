@@ -10,7 +10,7 @@
 namespace {
 
 struct Args {
-  std::string avatar, data, out, lpips_model, body_model, renders;
+  std::string avatar, data, out, lpips_model, body_model, renders, device = "auto";
 };
 
 void setup(CLI::App& cmd) {
@@ -23,12 +23,15 @@ void setup(CLI::App& cmd) {
   cmd.add_option("--body-model", args->body_model,
                  "SMPL-X model file or folder (body.model = smplx)");
   cmd.add_option("--renders", args->renders, "write each test view's RGB and label renders here");
+  cmd.add_option("--device", args->device,
+                 "cpu | cuda | cuda:N | auto (default): where the test views are rendered");
   cmd.callback([args] {
     const dama::avatar::LayeredAvatar avatar = dama::avatar::load_avatar(args->avatar);
     dama::eval::EvalOptions o;
     o.lpips_model = args->lpips_model;
     o.body_model_path = args->body_model;
     o.renders_dir = args->renders;
+    o.device = args->device;
     o.offset_histogram_png = args->avatar + "/offset_error.png";
     const dama::eval::EvalResult r = dama::eval::evaluate(avatar, args->data, o);
     const std::string out = args->out.empty() ? args->avatar + "/metrics.json" : args->out;

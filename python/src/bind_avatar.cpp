@@ -279,11 +279,12 @@ void bind_avatar(py::module_& m) {
   m.def(
       "evaluate",
       [](const fs::path& avatar_dir, const fs::path& data, const std::string& lpips_model,
-         const std::string& renders, const std::string& body_model) {
+         const std::string& renders, const std::string& body_model, const std::string& device) {
         eval::EvalOptions o;
         o.lpips_model = lpips_model;
         o.renders_dir = renders;
         o.body_model_path = body_model;
+        o.device = device;
         PythonProgress observe;
         eval::EvalResult r;
         {
@@ -293,7 +294,7 @@ void bind_avatar(py::module_& m) {
         return to_python(eval::to_json(r));
       },
       "dama eval: every metric of an avatar directory against a dataset, as a dict", "avatar"_a,
-      "data"_a, "lpips_model"_a = "", "renders"_a = "", "body_model"_a = "");
+      "data"_a, "lpips_model"_a = "", "renders"_a = "", "body_model"_a = "", "device"_a = "auto");
   bind_avatar_class(m);
 }
 

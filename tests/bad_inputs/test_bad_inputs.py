@@ -284,6 +284,7 @@ CASES = [
     # eval
     ("eval without test views", lambda c: (edit_json(c.data / "scene.json", lambda s: [k.update(split="train") for k in s["cameras"]]), ["eval", "--avatar", c.avatar, "--data", c.data, "--out", c.out])[1], "no test views"),
     ("eval ground truth NaN point", lambda c: (c.data.joinpath("gt", "samples_full.ply").write_bytes(nan_first_vertex(c.data / "gt" / "samples_full.ply")), ["eval", "--avatar", c.avatar, "--data", c.data, "--out", c.out])[1], "non-finite coordinate"),
+    ("eval unknown device", lambda c: ["eval", "--avatar", c.avatar, "--data", c.data, "--device", "metal", "--out", c.out], "'metal' is not a device"),
     ("eval LPIPS model missing", lambda c: ["eval", "--avatar", c.avatar, "--data", c.data, "--lpips-model", c.dir / "none.pt", "--out", c.out], "none.pt"),
     # mesh
     ("mesh unknown layer", lambda c: ["mesh", "--avatar", c.avatar, "--layers", "cape", "--out", c.out], "no layer 'cape'"),

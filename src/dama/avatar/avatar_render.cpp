@@ -13,7 +13,7 @@ namespace dama::avatar {
 
 AvatarRender render_avatar(const LayeredAvatar& avatar, const model::AnchorSurface& surface,
                            const geometry::Camera& camera, const std::vector<int>& layers,
-                           const std::array<float, 3>& background) {
+                           const std::array<float, 3>& background, at::Device device) {
   at::NoGradGuard no_grad;
   const AvatarSplats s = avatar_splats(avatar, surface, layers);
   AvatarRender out;
@@ -33,14 +33,16 @@ AvatarRender render_avatar(const LayeredAvatar& avatar, const model::AnchorSurfa
   const auto features = at::cat({s.colors, at::one_hot(labels, kClasses).to(at::kFloat)}, 1);
   render::RasterSettings rs;
   rs.background = at::cat({bg, at::zeros({kClasses})});
-  const auto r = render::rasterize(
-      {s.geometry.means, s.geometry.quats, s.geometry.scales, s.geometry.opacities, features},
-      camera, rs);
-  out.rgb = r.features.slice(2, 0, 3).clamp(0, 1).contiguous();
-  out.alpha = r.alpha;
-  const auto weights = r.features.slice(2, 3);
-  out.labels = at::where(r.alpha.squeeze(2) > 0.5, weights.argmax(2), at::zeros({}, at::kLong))
-                   .to(at::kByte);
+  const auto on = [&](const at::Tensor& t) { return t.to(device); };
+  const auto r = render::rasterize({on(s.geometry.means), on(s.geometry.quats),
+                                    on(s.geometry.scales), on(s.geometry.opacities), on(features)},
+                                   camera, rs);
+  const auto rendered = r.features.cpu(), alpha = r.alpha.cpu();
+  out.rgb = rendered.slice(2, 0, 3).clamp(0, 1).contiguous();
+  out.alpha = alpha;
+  const auto weights = rendered.slice(2, 3);
+  out.labels =
+      at::where(alpha.squeeze(2) > 0.5, weights.argmax(2), at::zeros({}, at::kLong)).to(at::kByte);
   return out;
 }
 

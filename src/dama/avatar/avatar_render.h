@@ -17,10 +17,12 @@ struct AvatarRender {
   at::Tensor labels;  // (H,W) uint8: label of the dominant layer where alpha > 0.5, else 0
 };
 
-// layers: indices into avatar.layers (empty = all). background: (3) RGB.
+// layers: indices into avatar.layers (empty = all). background: (3) RGB. The splats are
+// rasterized on `device`; the images come back on the CPU.
 AvatarRender render_avatar(const LayeredAvatar& avatar, const model::AnchorSurface& surface,
                            const geometry::Camera& camera, const std::vector<int>& layers = {},
-                           const std::array<float, 3>& background = {1.f, 1.f, 1.f});
+                           const std::array<float, 3>& background = {1.f, 1.f, 1.f},
+                           at::Device device = at::kCPU);
 
 // A camera looking at the centre of the bounding box of `points` (N,3) from an azimuth (0 on +z,
 // the body's front, counter-clockwise seen from above) and an elevation, at the distance where

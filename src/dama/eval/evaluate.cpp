@@ -143,6 +143,7 @@ std::vector<at::Tensor> chamfer_means(const avatar::LayeredAvatar& a,
 EvalResult evaluate(const avatar::LayeredAvatar& avatar, const fs::path& data,
                     const EvalOptions& o) {
   at::NoGradGuard no_grad;
+  const at::Device device = render::select_device(o.device);
   const io::Dataset dataset = io::read_dataset(data);
   avatar::BodyReference body = avatar.body;
   if (!o.body_model_path.empty()) body.model_path = o.body_model_path;
@@ -162,7 +163,8 @@ EvalResult evaluate(const avatar::LayeredAvatar& avatar, const fs::path& data,
   for (std::size_t i = 0; i < test.size(); ++i) {
     const int v = test[i];
     const auto& cam = dataset.views[v].camera;
-    const avatar::AvatarRender render = avatar::render_avatar(avatar, posed.surface, cam);
+    const avatar::AvatarRender render =
+        avatar::render_avatar(avatar, posed.surface, cam, {}, {1.f, 1.f, 1.f}, device);
     const at::Tensor truth = dataset.load_image(v);
     psnr_sum += psnr(render.rgb, truth);
     ssim_sum += losses::ssim(render.rgb, truth).item<double>();

@@ -20,6 +20,7 @@ struct EvalOptions {
   std::string body_model_path;       // overrides the avatar's SMPL-X path when set
   std::string renders_dir;           // when set: <view>_rgb.png and <view>_labels.png per test view
   std::string offset_histogram_png;  // when set and gt/ has layer meshes: offset-error histograms
+  std::string device = "auto";       // where the test views are rendered (render::select_device)
 };
 
 struct LayerMetrics {

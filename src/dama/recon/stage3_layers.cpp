@@ -296,6 +296,7 @@ std::optional<BodyDeltas> refine_jointly_on_device(const StageContext& ctx, cons
   const int start = ctx.checkpoints->restore("stage3_joint", opt);
   constexpr int kClasses = kNumLabels - 1;
   std::vector<LayerState> fixed_here;
+  fixed_here.reserve(fixed.size());
   for (const auto& l : fixed) fixed_here.push_back({l.label, model::to_device(l.g, device)});
   std::vector<const LayerState*> drawn;
   for (const auto& l : layers) drawn.push_back(&l);
@@ -351,7 +352,7 @@ std::optional<BodyDeltas> refine_jointly(const StageContext& ctx, const Stage3Co
                                          const std::vector<LayerState>& fixed) {
   if (cfg.joint_iterations <= 0) return std::nullopt;
   for (auto& l : layers) l.g = model::to_device(l.g, ctx.loop.device);
-  const std::optional<BodyDeltas> moved = refine_jointly_on_device(ctx, cfg, layers, fixed);
+  std::optional<BodyDeltas> moved = refine_jointly_on_device(ctx, cfg, layers, fixed);
   for (auto& l : layers) l.g = model::to_device(l.g, at::kCPU);
   return moved;
 }
