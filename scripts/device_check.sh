@@ -6,7 +6,8 @@
 #            the comparison and the benchmark
 #   dama     all of dama against PyTorch's libtorch and the Debian libraries that
 #            scripts/device_deps.sh gathered into build-device-deps/ (carry it there), then the
-#            tests that compare CUDA with the CPU (Rasterize.*Cuda*, Stage3.*Cuda*)
+#            tests that compare CUDA with the CPU (the *Cuda* tests of the rasterizer, stage 3,
+#            the body model, the body-fit refinement and the composition)
 #   paper    a synthetic subject at 1024² (dama synth) and a timed `paper`-preset reconstruction
 #            of it with --device cuda (limit DAMA_DEVICE_PAPER_SECONDS, default 420), then dama eval
 # and writes
@@ -64,14 +65,21 @@ if has dama || has paper; then
 fi
 if has dama; then
   torch_prefix="$(python3 -c 'import torch; print(torch.utils.cmake_prefix_path)' 2>> "$log")"
+  say "device_check: torch $(python3 -c 'import torch; print(torch.__version__, "CUDA",
+    torch.version.cuda, "cxx11 ABI", torch.compiled_with_cxx11_abi())' 2>&1)"
+  # Torch's CMake replaces CMAKE_CUDA_ARCHITECTURES by its own -gencode flags, from
+  # TORCH_CUDA_ARCH_LIST (else from the GPU it detects, or a list that CUDA 13 refuses).
+  export TORCH_CUDA_ARCH_LIST="${DAMA_TORCH_CUDA_ARCH_LIST:-9.0+PTX}"
   start=$(date +%s)
   if [ ! -d "$deps" ]; then
     dama_status='"not run: no build-device-deps/ (scripts/device_deps.sh, then carry it)"'
   elif ! { cmake -S . -B "$full_dir" "${generator[@]}" -DCMAKE_BUILD_TYPE=Release \
              -DCMAKE_PREFIX_PATH="$deps;$torch_prefix" -DDAMA_BUILD_BENCH=OFF -DDAMA_PYTHON=OFF \
-             -DCMAKE_CUDA_ARCHITECTURES="${DAMA_CUDA_ARCHITECTURES:-90}" &&
+             -DCMAKE_CUDA_ARCHITECTURES="${DAMA_CUDA_ARCHITECTURES:-90}" \
+             -DTORCH_CUDA_ARCH_LIST="$TORCH_CUDA_ARCH_LIST" &&
            cmake --build "$full_dir" -j "$(nproc)" \
-             --target dama test_render_rasterize test_recon_stage3; } >> "$log" 2>&1; then
+             --target dama test_render_rasterize test_recon_stage3 test_body_smplx \
+             test_recon_body_refinement test_compose; } >> "$log" 2>&1; then
     say "device_check: the build of dama failed (the end of $log says why)"
     tail -60 "$log"
     dama_status='"build failed"'
@@ -80,8 +88,12 @@ if has dama; then
     say "device_check: dama built in $(($(date +%s) - start)) s"
     "$full_dir/tests/test_render_rasterize" --gtest_filter='*Cuda*:*Device*' 2>&1 | tee -a "$log"
     rasterize_status=${PIPESTATUS[0]}
-    "$full_dir/tests/test_recon_stage3" --gtest_filter='*Cuda*' 2>&1 | tee -a "$log"
-    dama_status="{\"rasterize_tests\": $rasterize_status, \"stage3_tests\": ${PIPESTATUS[0]}}"
+    dama_status="{\"rasterize_tests\": $rasterize_status"
+    for t in test_recon_stage3 test_body_smplx test_recon_body_refinement test_compose; do
+      "$full_dir/tests/$t" --gtest_filter='*Cuda*' 2>&1 | tee -a "$log"
+      dama_status="$dama_status, \"$t\": ${PIPESTATUS[0]}"
+    done
+    dama_status="$dama_status}"
   fi
 fi
 if has paper; then

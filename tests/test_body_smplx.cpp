@@ -2,6 +2,7 @@
 // random models written by real numpy in the SMPL-X npz layout.
 #include <ATen/ATen.h>
 #include <gtest/gtest.h>
+#include <torch/cuda.h>
 
 #include <array>
 #include <cmath>
@@ -268,6 +269,23 @@ TEST_F(Smplx, PoseMatchesNaiveReferenceV11) {
           << "flat " << flat << " pca " << pca;
     }
   }
+}
+
+TEST_F(Smplx, OnACudaDevicePosingGivesTheCpuBody) {
+  if (!torch::cuda::is_available()) GTEST_SKIP() << "libtorch sees no CUDA device";
+  const BodyModel model = load_smplx(dir_->path(), SmplxOptions());
+  const BodyModel on_gpu = model.to_device(at::Device(at::kCUDA, 0));
+  EXPECT_TRUE(on_gpu.faces().is_cuda());
+  EXPECT_TRUE(model.faces().is_cpu());           // the original stays where it was
+  const BodyParams p = random_params(5, 16, 6);  // PCA hands: the basis is on the device too
+  const PosedBody cpu = model.pose(p), gpu = on_gpu.pose(p);
+  ASSERT_TRUE(gpu.vertices.is_cuda());
+  auto apart = [](const at::Tensor& a, const at::Tensor& b) {
+    return (a.cpu() - b).abs().max().item<double>();
+  };
+  EXPECT_LT(apart(gpu.vertices, cpu.vertices), 1e-5);
+  EXPECT_LT(apart(gpu.normals, cpu.normals), 1e-4);
+  EXPECT_LT(apart(gpu.joint_transforms, cpu.joint_transforms), 1e-5);
 }
 
 TEST_F(Smplx, PoseMatchesNaiveReferenceV10FortranFloat32) {

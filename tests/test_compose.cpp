@@ -5,6 +5,7 @@
 
 #include "dama/compose/transfer.h"
 #include "dama/core/error.h"
+#include "dama/render/rasterize.h"
 #include "support/avatar_fixture.h"
 #include "support/test_support.h"
 
@@ -111,6 +112,37 @@ TEST(Compose, TransferOntoAnotherShapeAndPoseFollowsTheTargetBody) {
   EXPECT_EQ(r.report.check.body_paper.penetrating, 0);
   EXPECT_DOUBLE_EQ(r.report.check.worst_layer_offset_violation(), 0.0);
   EXPECT_GT(overlap_margins(target, "skin", "upper").min().item<float>(), 0.f);
+}
+
+TEST(Compose, OnACudaDeviceTheTransferIsRefinedAsOnTheCpu) {
+  if (!render::cuda_kernels_built() || !torch::cuda::is_available())
+    GTEST_SKIP() << "no CUDA device (this build's kernels or libtorch lack one)";
+  const auto source = dressed_avatar({"skin", "upper"});
+  auto transferred = [&](const std::string& device) {
+    auto target = dressed_avatar({"skin"});
+    target.body.params.betas = torch::tensor({1.0f, 0.5f, 0.f, 0.f});
+    avatar::restack(target, own_surface(target));
+    compose::TransferOptions o;
+    o.layer = "upper";
+    o.refine_options = quick_refine();
+    o.refine_options.device = device;
+    const auto r = compose::transfer_layer(source, target, small_rig(), o);
+    return std::make_pair(target, r.report.refined.at(0).second);
+  };
+  const auto [cpu, cpu_report] = transferred("cpu");
+  const auto [cuda, cuda_report] = transferred("cuda");
+  const auto& g = cuda.layers[cuda.find("upper")].gaussians;
+  EXPECT_TRUE(g.offset_raw.is_cpu());
+  EXPECT_FALSE(g.offset_raw.requires_grad());
+  EXPECT_NEAR(cuda_report.loss_before, cpu_report.loss_before, 1e-4 * cpu_report.loss_before);
+  EXPECT_NEAR(cuda_report.loss_after, cpu_report.loss_after, 0.1 * cpu_report.loss_after);
+  const auto s = own_surface(cuda);
+  const double apart_mm =
+      1000 * (model::means(g, s) - model::means(cpu.layers[cpu.find("upper")].gaussians, s))
+                 .norm(2, 1)
+                 .mean()
+                 .item<double>();
+  EXPECT_LE(apart_mm, 0.5);
 }
 
 TEST(Compose, ReorderingSwapsWhichLayerIsOutsideWhereverTheyOverlap) {

@@ -189,6 +189,34 @@ TEST(BodyRefinement, RecoversASwungArmAndATranslation) {
   EXPECT_LE(r.self_intersections_refined, r.self_intersections_given);
 }
 
+TEST(BodyRefinement, OnACudaDeviceTheArmAndTranslationAreRecoveredAsOnTheCpu) {
+  if (!torch::cuda::is_available()) GTEST_SKIP() << "libtorch sees no CUDA device";
+  Subject& s = subject();
+  const auto& model = s.rig->coarse;
+  body::BodyParams given =
+      rotated_joint(s.truth, body::kLeftShoulder, at::tensor({0.f, 0.f, 1.f}), 10 * kDeg);
+  given.transl = s.truth.transl + at::tensor({0.03f, 0.f, 0.f});
+  const recon::Stage1Config cfg;
+  const recon::BodyRefinement cpu = recon::refine_body(s.data.train, model, given, cfg);
+  const recon::BodyRefinement cuda =
+      recon::refine_body(s.data.train, model, given, cfg, nullptr, 0, at::Device(at::kCUDA, 0));
+  EXPECT_TRUE(cuda.params.body_pose.is_cpu());
+  EXPECT_TRUE(cuda.params.transl.is_cpu());
+  EXPECT_FALSE(cuda.params.body_pose.requires_grad());
+  // The same objective (the views, the body and the searches are the same data there).
+  EXPECT_NEAR(cuda.loss_given, cpu.loss_given, 1e-4 * cpu.loss_given);
+  // Float sums in another order over 800 steps: the same fit within noise.
+  const double apart_mm =
+      1000 * (model.pose(cuda.params).vertices - model.pose(cpu.params).vertices)
+                 .norm(2, 1)
+                 .max()
+                 .item<double>();
+  std::cout << "CUDA and CPU refined bodies at most " << apart_mm << " mm apart\n";
+  EXPECT_LE(apart_mm, 3.0);
+  EXPECT_NEAR(cuda.loss_refined, cpu.loss_refined, 0.1 * cpu.loss_refined);
+  EXPECT_EQ(cuda.self_intersections_refined, cpu.self_intersections_refined);
+}
+
 // The garment term alone, at the true body and at the body with one thigh swung sideways inside
 // its trouser leg (where no skin pixel sees it): lowest in the middle, so it pulls a leg towards
 // the middle of its trouser leg.

@@ -8,12 +8,13 @@
 #include "dama/core/error.h"
 #include "dama/core/log.h"
 #include "dama/io/dataset.h"
+#include "dama/render/rasterize.h"
 
 namespace {
 
 struct Args {
   std::string avatar, motion, out, frames, translation = "relative", up = "z", data, camera,
-                                           body_model;
+                                           body_model, device;
   double fps = 0, azimuth = 0, elevation = 10, fov = 40, orbit = 0;
   int res = 512;
   bool ply = false, no_video = false, resume = false, no_clearance = false;
@@ -59,7 +60,9 @@ void setup(CLI::App& cmd) {
   cmd.add_flag("--no-clearance", args->no_clearance,
                "leave Gaussians that a pose presses into another body part where they are "
                "(default: lowered along their rays, per frame)");
+  dama::cli::add_device_option(cmd, args->device, "where the frames are rendered");
   cmd.callback([args] {
+    dama::render::select_device(args->device);
     const auto avatar = dama::avatar::load_avatar(args->avatar);
     dama::avatar::BodyReference body = avatar.body;
     if (!args->body_model.empty()) body.model_path = args->body_model;
@@ -84,6 +87,7 @@ void setup(CLI::App& cmd) {
     o.video = !args->no_video;
     o.resume = args->resume;
     o.keep_clear = !args->no_clearance;
+    o.device = args->device;
     const auto r = dama::animate::animate(avatar, rig, seq, o);
     dama::log_info(r.frames.size(), " frames in ", args->out, "; worst frame: body penetration ",
                    r.worst_body_paper, " % (paper metric), ", r.worst_body_exact,

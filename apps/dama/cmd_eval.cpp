@@ -23,8 +23,7 @@ void setup(CLI::App& cmd) {
   cmd.add_option("--body-model", args->body_model,
                  "SMPL-X model file or folder (body.model = smplx)");
   cmd.add_option("--renders", args->renders, "write each test view's RGB and label renders here");
-  cmd.add_option("--device", args->device,
-                 "cpu | cuda | cuda:N | auto (default): where the test views are rendered");
+  dama::cli::add_device_option(cmd, args->device, "where the test views are rendered");
   cmd.callback([args] {
     const dama::avatar::LayeredAvatar avatar = dama::avatar::load_avatar(args->avatar);
     dama::eval::EvalOptions o;

@@ -6,6 +6,7 @@
 #include "compose_options.h"
 #include "dama/compose/transfer.h"
 #include "dama/core/log.h"
+#include "dama/render/rasterize.h"
 
 namespace {
 
@@ -27,6 +28,7 @@ void setup(CLI::App& cmd) {
                  "layers to refine towards their look before restacking (default none)");
   dama::cli::add_compose_options(cmd, args->compose);
   cmd.callback([args] {
+    dama::render::select_device(args->compose.refine.device);
     auto avatar = dama::avatar::load_avatar(args->avatar);
     dama::avatar::BodyReference body = avatar.body;
     if (!args->compose.body_model.empty()) body.model_path = args->compose.body_model;

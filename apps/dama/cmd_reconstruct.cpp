@@ -26,9 +26,7 @@ void setup(CLI::App& cmd) {
                  "positive (default) | signed | free (Table 3 ablation)");
   cmd.add_option("--method", args->method, "dama (default) | 2dgs (the plain 2DGS baseline)");
   cmd.add_option("--seed", args->seed, "random seed (default: the config's, 0)");
-  cmd.add_option("--device", args->device,
-                 "cpu | cuda | cuda:N | auto (default: the first CUDA device where this build and "
-                 "its libtorch have CUDA, else cpu): where the optimisation loops run");
+  dama::cli::add_device_option(cmd, args->device, "where the optimisation loops run");
   cmd.add_flag("--resume", args->resume,
                "continue an interrupted run in --out from its checkpoints");
   cmd.callback([args] {

@@ -7,6 +7,7 @@
 #include "compose_options.h"
 #include "dama/compose/transfer.h"
 #include "dama/core/log.h"
+#include "dama/render/rasterize.h"
 
 namespace {
 
@@ -33,6 +34,7 @@ void setup(CLI::App& cmd) {
   cmd.add_flag("--no-refine", args->no_refine, "stack only, do not refine the moved layer");
   dama::cli::add_compose_options(cmd, args->compose);
   cmd.callback([args] {
+    dama::render::select_device(args->compose.refine.device);
     const auto source = dama::avatar::load_avatar(args->from);
     auto target = dama::avatar::load_avatar(args->to);
     dama::avatar::BodyReference body = target.body;

@@ -11,6 +11,7 @@
 #include "command.h"
 #include "dama/core/error.h"
 #include "dama/core/log.h"
+#include "dama/render/rasterize.h"
 #include "dama/server/http_server.h"
 
 namespace fs = std::filesystem;
@@ -105,7 +106,9 @@ void setup(CLI::App& cmd) {
   cmd.add_option("--refine-res", args->refine.resolution,
                  "refinement render size in pixels (default 256)")
       ->check(CLI::Range(16, 4096));
+  dama::cli::add_device_option(cmd, args->refine.device, "where the refinements run");
   cmd.callback([args] {
+    dama::render::select_device(args->refine.device);
     const sigset_t signals = stop_signals();
     pthread_sigmask(SIG_BLOCK, &signals, nullptr);
     const fs::path dir = viewer_dir(*args);

@@ -41,4 +41,14 @@ inline CLI::Validator finite_in(double lo, double hi) {
       range);
 }
 
+// --device into `device` (default auto); `what` says what runs there. Each command resolves it
+// (render::select_device) before its work, so that a device it cannot use is refused first.
+inline void add_device_option(CLI::App& cmd, std::string& device, const std::string& what) {
+  device = "auto";
+  cmd.add_option("--device", device,
+                 "cpu | cuda | cuda:N | auto (default: the first CUDA device where this build and "
+                 "libtorch can use one, else the CPU): " +
+                     what);
+}
+
 }  // namespace dama::cli

@@ -23,6 +23,7 @@ inline void add_compose_options(CLI::App& cmd, ComposeArgs& a) {
   cmd.add_option("--res", a.refine.resolution, "refinement render size in pixels (default 256)")
       ->check(CLI::Range(16, 8192));
   cmd.add_option("--seed", a.refine.seed, "refinement random seed (default 0)");
+  add_device_option(cmd, a.refine.device, "where the refinement runs");
   cmd.add_option("--body-model", a.body_model, "SMPL-X model file or folder (smplx avatars)");
   cmd.add_flag("--overwrite", a.overwrite, "replace an existing --out avatar directory");
 }

@@ -16,6 +16,7 @@
 #include "dama/eval/evaluate.h"
 #include "dama/eval/layer_checks.h"
 #include "dama/recon/reconstruct.h"
+#include "dama/render/rasterize.h"
 
 namespace dama::python {
 
@@ -103,9 +104,11 @@ py::object check_json(const Avatar& a) {
 }
 
 // Restacks (and refines the named layers) after an edit, as `dama layers` does.
-py::object restack(Avatar& a, const std::vector<std::string>& refine, double gap, int iterations) {
+py::object restack(Avatar& a, const std::vector<std::string>& refine, double gap, int iterations,
+                   const std::string& device = "auto") {
   compose::RefineOptions options;
   options.iterations = iterations;
+  options.device = device;
   PythonProgress observe;
   compose::ComposeReport r;
   {
@@ -160,17 +163,22 @@ void bind_avatar_class(py::module_& m) {
       .def(
           "render",
           [](const Avatar& a, const geometry::Camera& camera,
-             std::optional<std::vector<std::string>> layers, std::array<float, 3> background) {
+             std::optional<std::vector<std::string>> layers, std::array<float, 3> background,
+             const std::string& device) {
             const auto indices = layer_indices(a, layers);
+            const at::Device where = render::select_device(device, "device");
             avatar::AvatarRender r;
             {
               py::gil_scoped_release release;
-              r = avatar::render_avatar(a.avatar, a.posed().surface, camera, indices, background);
+              r = avatar::render_avatar(a.avatar, a.posed().surface, camera, indices, background,
+                                        where);
             }
             return py::dict("rgb"_a = r.rgb, "alpha"_a = r.alpha, "labels"_a = r.labels);
           },
-          "rgb (H,W,3), alpha (H,W,1) and labels (H,W) of the avatar (or of some layers)",
-          "camera"_a, "layers"_a = py::none(), "background"_a = std::array<float, 3>{1.f, 1.f, 1.f})
+          "rgb (H,W,3), alpha (H,W,1) and labels (H,W) of the avatar (or of some layers), "
+          "rasterized on `device` (cpu, cuda, cuda:N or auto), returned on the CPU",
+          "camera"_a, "layers"_a = py::none(), "background"_a = std::array<float, 3>{1.f, 1.f, 1.f},
+          "device"_a = "auto")
       .def(
           "pose",
           [](const Avatar& a, const py::dict& params) {
@@ -191,7 +199,7 @@ void bind_avatar_class(py::module_& m) {
           "transfer",
           [](const Avatar& a, const std::string& layer, Avatar& to, const std::string& name,
              const std::vector<std::string>& replace, const std::vector<std::string>& order,
-             bool refine, double gap, int iterations) {
+             bool refine, double gap, int iterations, const std::string& device) {
             compose::TransferOptions o;
             o.layer = layer;
             o.name = name;
@@ -200,6 +208,7 @@ void bind_avatar_class(py::module_& m) {
             o.refine = refine;
             o.gap = gap;
             o.refine_options.iterations = iterations;
+            o.refine_options.device = device;
             PythonProgress observe;
             compose::TransferResult r;
             {
@@ -208,21 +217,24 @@ void bind_avatar_class(py::module_& m) {
             }
             return py::dict("name"_a = r.name, "report"_a = to_python(compose::to_json(r.report)));
           },
-          "Copies layer `layer` onto avatar `to` (in place; dama transfer): stacked, refined, "
-          "checked",
+          "Copies layer `layer` onto avatar `to` (in place; dama transfer): stacked, refined "
+          "(on `device`: cpu, cuda, cuda:N or auto), checked",
           "layer"_a, "to"_a, "name"_a = "", "replace"_a = std::vector<std::string>{},
           "order"_a = std::vector<std::string>{}, "refine"_a = true,
-          "gap"_a = compose::kDefaultStackGap, "iterations"_a = 200)
+          "gap"_a = compose::kDefaultStackGap, "iterations"_a = 200, "device"_a = "auto")
       .def(
           "reorder",
           [](Avatar& a, const std::vector<std::string>& order,
-             const std::vector<std::string>& refine, double gap, int iterations) {
+             const std::vector<std::string>& refine, double gap, int iterations,
+             const std::string& device) {
+            render::select_device(device, "device");  // refused before the avatar changes
             compose::reorder_layers(a.avatar, order);
-            return restack(a, refine, gap, iterations);
+            return restack(a, refine, gap, iterations, device);
           },
-          "Reorders layers in place (dama layers --order), restacks and checks", "order"_a,
-          "refine"_a = std::vector<std::string>{}, "gap"_a = compose::kDefaultStackGap,
-          "iterations"_a = 200)
+          "Reorders layers in place (dama layers --order), restacks, refines the layers named in "
+          "`refine` (on `device`) and checks",
+          "order"_a, "refine"_a = std::vector<std::string>{}, "gap"_a = compose::kDefaultStackGap,
+          "iterations"_a = 200, "device"_a = "auto")
       .def(
           "remove",
           [](Avatar& a, const std::string& name, double gap) {

@@ -307,12 +307,15 @@ CASES = [
     ("animate fps -30", lambda c: anim(c, motion(c.dir / "m.npz"), "--fps", -30), "--fps"),
     ("animate unknown up axis", lambda c: anim(c, motion(c.dir / "m.npz"), "--up", "x"), "--up"),
     ("animate unknown camera", lambda c: anim(c, motion(c.dir / "m.npz"), "--data", c.fixtures / "data", "--camera", "nope"), "no camera named 'nope'"),
+    ("animate unknown device", lambda c: anim(c, motion(c.dir / "m.npz"), "--device", "gpu"), "--device: 'gpu' is not a device"),
     ("animate out is a file", lambda c: (c.dir.joinpath("file").write_text("x"), ["animate", "--avatar", c.avatar, "--motion", motion(c.dir / "m.npz"), "--out", c.dir / "file", "--res", 32, "--no-video"])[1], "file"),
     # transfer
     ("transfer unknown layer", lambda c: ["transfer", "--from", c.avatar, "--layer", "cape", "--to", c.fixtures / "avatar", "--out", c.out], "no layer 'cape'"),
     ("transfer target missing", lambda c: ["transfer", "--from", c.avatar, "--layer", "skin", "--to", c.dir / "none", "--out", c.out], "none"),
     ("transfer previews is a file", lambda c: (c.dir.joinpath("file").write_text("x"), ["transfer", "--from", c.avatar, "--layer", layer_names(c)[-1], "--to", c.fixtures / "avatar", "--out", c.out, "--previews", c.dir / "file", "--no-refine"])[1], "file"),
     ("transfer res 100000", lambda c: ["transfer", "--from", c.avatar, "--layer", layer_names(c)[-1], "--to", c.fixtures / "avatar", "--out", c.out, "--res", 100000], "--res"),
+    ("transfer unknown device", lambda c: ["transfer", "--from", c.avatar, "--layer", layer_names(c)[-1], "--to", c.fixtures / "avatar", "--out", c.out, "--device", "cuda:x"], "'cuda:x' is not a device"),
+    ("layers unknown device", lambda c: ["layers", "--avatar", c.avatar, "--out", c.out, "--refine", layer_names(c)[-1], "--device", "tpu"], "'tpu' is not a device"),
     ("transfer out exists", lambda c: ["transfer", "--from", c.avatar, "--layer", layer_names(c)[-1], "--to", c.fixtures / "avatar", "--out", c.fixtures / "avatar", "--no-refine"], "exists already"),
     # info
     ("info missing path", lambda c: ["info", c.dir / "nothing"], "not found"),

@@ -73,6 +73,7 @@ def test_metrics_and_renders_equal_the_command_line(run):
     test = dataset.split_indices("test")
     view = dataset.views[test[0]]
     rgb = avatar.render(view.camera)["rgb"]
+    assert torch.equal(avatar.render(view.camera, device="cpu")["rgb"], rgb)
     dama.write_png(root / "py.png", rgb)
     assert (root / "py.png").read_bytes() == (root / "renders" / f"{view.name}_rgb.png").read_bytes()
 
@@ -127,5 +128,10 @@ def test_bad_input_raises_dama_error_naming_it(run, tmp_path):
     with pytest.raises(dama.Error, match="'tpu' is not a device"):
         dama.reconstruct(data, tmp_path / "a", preset="test", device="tpu")
     assert not (tmp_path / "a").exists()
+    avatar = dama.Avatar.load(root / "py")
+    with pytest.raises(dama.Error, match="'gpu' is not a device"):
+        avatar.render(dama.read_dataset(data).views[0].camera, device="gpu")
+    with pytest.raises(dama.Error, match="'gpu' is not a device"):
+        avatar.reorder(avatar.layers, refine=[avatar.layers[-1]], device="gpu")
     with pytest.raises(dama.Error, match="no layer 'cape'"):
         dama.Avatar.load(root / "py").layer("cape")

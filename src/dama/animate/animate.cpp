@@ -13,6 +13,7 @@
 #include "dama/core/output_lock.h"
 #include "dama/core/progress.h"
 #include "dama/io/image.h"
+#include "dama/render/rasterize.h"
 
 namespace fs = std::filesystem;
 
@@ -105,6 +106,7 @@ eval::PoseCheck check_avatar_pose(const avatar::LayeredAvatar& avatar, const mod
 AnimationReport animate(const avatar::LayeredAvatar& avatar, const model::BodyRig& rig,
                         const PoseSequence& seq, const AnimateOptions& o) {
   at::NoGradGuard no_grad;
+  const at::Device device = render::select_device(o.device);
   require(!seq.frames.empty(), seq.source, "the sequence has no frames");
   const OutputLock lock(o.out);
   std::error_code ec;
@@ -146,7 +148,9 @@ AnimationReport animate(const avatar::LayeredAvatar& avatar, const model::BodyRi
       cam = avatar::framing_camera(first + (centre(posed.coarse_vertices) - first_centre), view,
                                    frame_stem(i) + ".png");
     }
-    io::write_png(png, avatar::render_avatar(frame.avatar, posed.surface, cam).rgb);
+    io::write_png(
+        png,
+        avatar::render_avatar(frame.avatar, posed.surface, cam, {}, {1.f, 1.f, 1.f}, device).rgb);
     if (o.write_splats) {
       avatar::export_splats(frame.avatar, posed.surface, o.out / "splats" / frame_stem(i));
     }

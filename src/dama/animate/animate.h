@@ -30,6 +30,8 @@ struct AnimateOptions {
   bool video = true;          // animation.mp4 through ffmpeg when it is on the PATH
   bool resume = false;        // skip frames whose PNG and check are already written
   bool keep_clear = true;     // lower, per frame, what a pose presses into another body part
+  // Where the frames are rendered (render::select_device); posing and checks run on the CPU.
+  std::string device = "auto";
 };
 
 struct FrameReport {  // NOLINT(bugprone-exception-escape): Json() allocates

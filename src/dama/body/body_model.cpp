@@ -12,9 +12,11 @@
 namespace dama::body {
 namespace {
 
-// Zero-pads or truncates a coefficient vector to n entries; warns when non-zero values drop.
-at::Tensor fit_length(const at::Tensor& v, int64_t n, const char* what) {
-  const at::Tensor flat = v.defined() ? v.to(at::kFloat).reshape({-1}) : at::zeros({0});
+// Zero-pads or truncates a coefficient vector to n entries on `device`; warns when non-zero
+// values drop.
+at::Tensor fit_length(const at::Tensor& v, int64_t n, const char* what, at::Device device) {
+  const at::Tensor flat =
+      v.defined() ? v.to(device, at::kFloat).reshape({-1}) : at::zeros({0}, at::device(device));
   if (flat.numel() == n) return flat;
   if (flat.numel() < n) return at::cat({flat, at::zeros({n - flat.numel()}, flat.options())});
   const at::Tensor extra = flat.narrow(0, n, flat.numel() - n);
@@ -134,16 +136,18 @@ BodyModel::BodyModel(LbsData data, const std::string& source) : data_(std::move(
 }
 
 at::Tensor BodyModel::shape_vector(const BodyParams& params) const {
-  return at::cat({fit_length(params.betas, data_.num_betas, "betas"),
-                  fit_length(params.expression, data_.num_expression, "expression coefficients")});
+  return at::cat(
+      {fit_length(params.betas, data_.num_betas, "betas", device()),
+       fit_length(params.expression, data_.num_expression, "expression coefficients", device())});
 }
 
 at::Tensor BodyModel::full_pose(const BodyParams& p) const {
+  const auto on = [&](const at::Tensor& t) { return t.to(device(), at::kFloat); };
   auto hand = [&](const at::Tensor& pose, const at::Tensor& components, const at::Tensor& mean,
                   const char* field) {
     at::Tensor aa;
     if (pose.numel() == 45) {
-      aa = pose.to(at::kFloat).reshape({45});
+      aa = on(pose).reshape({45});
     } else {
       require(components.defined(), field,
               name() + " has no hand PCA basis; give 45 axis-angle values");
@@ -151,8 +155,7 @@ at::Tensor BodyModel::full_pose(const BodyParams& p) const {
       require(K <= components.size(0), field,
               std::to_string(K) + " PCA coefficients but the model has " +
                   std::to_string(components.size(0)));
-      aa =
-          at::matmul(pose.to(at::kFloat).reshape({1, K}), components.narrow(0, 0, K)).reshape({45});
+      aa = at::matmul(on(pose).reshape({1, K}), components.narrow(0, 0, K)).reshape({45});
     }
     return aa + mean;
   };
@@ -160,10 +163,9 @@ at::Tensor BodyModel::full_pose(const BodyParams& p) const {
       hand(p.left_hand_pose, data_.hand_components_left, data_.hand_mean_left, "left_hand_pose");
   const at::Tensor right = hand(p.right_hand_pose, data_.hand_components_right,
                                 data_.hand_mean_right, "right_hand_pose");
-  return at::cat({p.global_orient.to(at::kFloat).reshape({3}),
-                  p.body_pose.to(at::kFloat).reshape({63}), p.jaw_pose.to(at::kFloat).reshape({3}),
-                  p.leye_pose.to(at::kFloat).reshape({3}), p.reye_pose.to(at::kFloat).reshape({3}),
-                  left, right})
+  return at::cat({on(p.global_orient).reshape({3}), on(p.body_pose).reshape({63}),
+                  on(p.jaw_pose).reshape({3}), on(p.leye_pose).reshape({3}),
+                  on(p.reye_pose).reshape({3}), left, right})
       .view({kNumJoints, 3});
 }
 
@@ -274,6 +276,18 @@ PosedBody BodyModel::forward(const at::Tensor& full_pose, const at::Tensor& shap
   out.joint_transforms = geometry::make_rigid(Gr, Gt + t);
   out.skinning_transforms = geometry::make_rigid(Gr, At + t);
   return out;
+}
+
+BodyModel BodyModel::to_device(at::Device device) const {
+  BodyModel m = *this;
+  LbsData& d = m.data_;
+  for (at::Tensor* t :
+       {&d.v_template, &d.faces, &d.shapedirs, &d.joint_template, &d.joint_shapedirs, &d.posedirs,
+        &d.weights, &d.hand_components_left, &d.hand_components_right, &d.hand_mean_left,
+        &d.hand_mean_right, &d.face_parent, &m.posedirs_t_}) {
+    if (t->defined()) *t = t->to(device);
+  }
+  return m;
 }
 
 BodyModel BodyModel::subdivided(int levels) const {

@@ -60,6 +60,11 @@ class BodyModel {
   const std::vector<std::string>& joint_names() const { return data_.joint_names; }
   const std::vector<int64_t>& parents() const { return data_.parents; }
   geometry::TriMesh canonical_mesh() const { return {data_.v_template, data_.faces}; }
+  at::Device device() const { return data_.v_template.device(); }
+
+  // The same model with its tensors on `device`: posing it takes parameters anywhere and poses
+  // there (subdivided() and the constructor's checks are for CPU models).
+  BodyModel to_device(at::Device device) const;
 
   // (S) shape vector from betas and expression (zero-padded; extra non-zero values are
   // dropped with a warning).

@@ -6,6 +6,7 @@
 // above it drawn black. Colours, scales and rotations stay fixed, and every offset stays above
 // the layers below (the restacked base is not optimised).
 #include <cstdint>
+#include <string>
 
 #include "dama/avatar/layered_avatar.h"
 #include "dama/core/json.h"
@@ -19,6 +20,8 @@ struct RefineOptions {
   double lr_position = 0.0016;  // × the camera distance, like stage 3's rate × the rig radius
   double mask_weight = 10;      // the paper's stage-3 mask weight
   std::uint64_t seed = 0;
+  std::string device =
+      "auto";  // where the loop runs: cpu, cuda, cuda:N, auto (render::select_device)
 };
 
 struct RefineReport {

@@ -11,15 +11,17 @@
 #include "dama/core/error.h"
 #include "dama/core/log.h"
 #include "dama/io/image.h"
+#include "dama/render/rasterize.h"
 
 namespace fs = std::filesystem;
 
 namespace dama::compose {
 namespace {
 
-// <stem>_front.png and <stem>_back.png framed on `focus` (N,3), the moved layer's points.
+// <stem>_front.png and <stem>_back.png framed on `focus` (N,3), the moved layer's points,
+// rendered on `device`.
 void write_previews(const fs::path& dir, const std::string& stem, const avatar::LayeredAvatar& a,
-                    const model::AnchorSurface& s, const at::Tensor& focus) {
+                    const model::AnchorSurface& s, const at::Tensor& focus, at::Device device) {
   avatar::ViewSpec view;
   view.elevation_deg = 10;
   view.margin = 1.4;
@@ -27,7 +29,9 @@ void write_previews(const fs::path& dir, const std::string& stem, const avatar::
        {std::pair<const char*, double>{"front", 20.0}, {"back", 160.0}}) {
     view.azimuth_deg = azimuth;
     io::write_png(dir / (stem + "_" + side + ".png"),
-                  avatar::render_avatar(a, s, avatar::framing_camera(focus, view)).rgb);
+                  avatar::render_avatar(a, s, avatar::framing_camera(focus, view), {},
+                                        {1.f, 1.f, 1.f}, device)
+                      .rgb);
   }
 }
 
@@ -37,6 +41,7 @@ ComposeReport restack_and_refine(avatar::LayeredAvatar& avatar, const model::Bod
                                  const std::vector<std::string>& refine,
                                  const RefineOptions& options, double gap) {
   require(std::isfinite(gap) && gap >= 0, "--gap-mm", "the stacking gap must be ≥ 0");
+  if (!refine.empty()) render::select_device(options.device);  // refused before any change
   const model::PosedRig posed = model::pose_rig(rig, avatar.body.params);
   std::map<std::string, model::AnchoredGaussians> before;
   for (const auto& name : refine) {
@@ -68,6 +73,7 @@ ComposeReport restack_and_refine(avatar::LayeredAvatar& avatar, const model::Bod
 TransferResult transfer_layer(const avatar::LayeredAvatar& source, avatar::LayeredAvatar& target,
                               const model::BodyRig& rig, const TransferOptions& o) {
   require_same_topology(source, target, "transfer");
+  const at::Device device = render::select_device(o.refine_options.device);
   const int from = source.find(o.layer);
   require(from >= 0, "--layer", "the source avatar has no layer '" + o.layer + "'");
   for (const auto& name : o.replace) remove_layer(target, name);
@@ -84,7 +90,7 @@ TransferResult transfer_layer(const avatar::LayeredAvatar& source, avatar::Layer
     fs::create_directories(o.previews);
     avatar::LayeredAvatar naive = target;
     naive.layers.push_back(layer);
-    write_previews(o.previews, "naive", naive, surface, focus);
+    write_previews(o.previews, "naive", naive, surface, focus, device);
   }
   insert_layer(target, layer, -1);
   if (!o.order.empty()) reorder_layers(target, o.order);
@@ -93,13 +99,13 @@ TransferResult transfer_layer(const avatar::LayeredAvatar& source, avatar::Layer
   if (!o.previews.empty()) {
     avatar::LayeredAvatar stacked = target;
     avatar::restack(stacked, surface, o.gap);
-    write_previews(o.previews, "stacked", stacked, surface, focus);
+    write_previews(o.previews, "stacked", stacked, surface, focus, device);
   }
   r.report = restack_and_refine(
       target, rig, o.refine ? std::vector<std::string>{r.name} : std::vector<std::string>{},
       o.refine_options, o.gap);
   if (!o.previews.empty()) {
-    write_previews(o.previews, "refined", target, surface, focus);
+    write_previews(o.previews, "refined", target, surface, focus, device);
   }
   return r;
 }

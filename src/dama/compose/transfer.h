@@ -37,7 +37,7 @@ struct TransferOptions {
   bool refine = true;
   RefineOptions refine_options;
   // When set: naive_*.png (copied, not stacked), stacked_*.png and refined_*.png, front and
-  // back views framed on the moved layer.
+  // back views framed on the moved layer, rendered on refine_options.device.
   std::filesystem::path previews;
 };
 

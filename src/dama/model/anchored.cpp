@@ -111,6 +111,13 @@ AnchoredGaussians to_device(const AnchoredGaussians& g, at::Device device) {
                      [&](const at::Tensor& t) { return on(t.defined() ? t.detach() : t, device); });
 }
 
+GaussianGeometry to_device(const GaussianGeometry& g, at::Device device) {
+  const auto detached = [&](const at::Tensor& t) {
+    return on(t.defined() ? t.detach() : t, device);
+  };
+  return {detached(g.means), detached(g.quats), detached(g.scales), detached(g.opacities)};
+}
+
 AnchoredGaussians select_gaussians(const AnchoredGaussians& g, const at::Tensor& idx) {
   return map_tensors(g, [&](const at::Tensor& t) {
     return t.defined() ? t.detach().index_select(0, idx).clone() : t;
@@ -154,10 +161,10 @@ GaussianGeometry to_world(const AnchoredGaussians& g, const AnchorSurface& s) {
 
 at::Tensor& raise_face_maximum(at::Tensor& top, const at::Tensor& face_id,
                                const at::Tensor& values) {
-  require(top.scalar_type() == at::kFloat && top.is_contiguous(), "raise_face_maximum",
-          "top must be a contiguous float32 tensor");
-  const at::Tensor ids = face_id.to(at::kLong).contiguous();
-  const at::Tensor v = values.detach().to(at::kFloat).contiguous();
+  require(top.scalar_type() == at::kFloat && top.is_contiguous() && top.is_cpu(),
+          "raise_face_maximum", "top must be a contiguous float32 tensor on the CPU");
+  const at::Tensor ids = face_id.to(at::kCPU, at::kLong).contiguous();
+  const at::Tensor v = values.detach().to(at::kCPU, at::kFloat).contiguous();
   float* t = top.data_ptr<float>();
   const std::int64_t* f = ids.data_ptr<std::int64_t>();
   const float* x = v.data_ptr<float>();

@@ -59,6 +59,7 @@ struct GaussianGeometry {
 // detached, ready to be an optimiser's leaves there.
 AnchorSurface to_device(const AnchorSurface& surface, at::Device device);
 AnchoredGaussians to_device(const AnchoredGaussians& g, at::Device device);
+GaussianGeometry to_device(const GaussianGeometry& g, at::Device device);  // detached
 
 // The Gaussians at idx ((K) int64), every tensor copied and detached.
 AnchoredGaussians select_gaussians(const AnchoredGaussians& g, const at::Tensor& idx);

@@ -187,10 +187,11 @@ OffsetBoundTopology make_offset_bound_topology(const at::Tensor& coarse_faces,
 at::Tensor min_offsets(const OffsetBoundTopology& topo, const at::Tensor& fine_vertices,
                        const at::Tensor& fine_vertex_normals, const at::Tensor& coarse_vertices,
                        float margin) {
-  const auto fv = fine_vertices.to(at::kFloat).contiguous();
-  const auto fn = fine_vertex_normals.to(at::kFloat).contiguous();
+  // A loop over host memory: the inputs come to the CPU, the bounds go back to their device.
+  const auto fv = fine_vertices.to(at::kCPU, at::kFloat).contiguous();
+  const auto fn = fine_vertex_normals.to(at::kCPU, at::kFloat).contiguous();
   const CoarsePlanes planes =
-      coarse_planes(coarse_vertices.to(at::kFloat).contiguous(), topo.coarse_faces);
+      coarse_planes(coarse_vertices.to(at::kCPU, at::kFloat).contiguous(), topo.coarse_faces);
   const std::int64_t nf = topo.fine_faces.size(0);
   auto out = at::zeros({nf}, at::kFloat);
   float* result = out.data_ptr<float>();
@@ -211,7 +212,7 @@ at::Tensor min_offsets(const OffsetBoundTopology& topo, const at::Tensor& fine_v
       result[i] = static_cast<float>(face_requirement(corner, normal, planes, cand, count, margin));
     }
   });
-  return out;
+  return out.to(fine_vertices.device());
 }
 
 }  // namespace dama::model

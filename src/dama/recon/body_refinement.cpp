@@ -66,7 +66,7 @@ OffsetInputs offset_inputs(const body::BodyModel& model, const body::BodyParams&
   if (d.betas.defined() && d.betas.numel() > 0)
     in.shape = at::cat(
         {in.shape.slice(0, 0, d.betas.numel()) + d.betas, in.shape.slice(0, d.betas.numel())});
-  in.transl = base.transl.to(at::kFloat).reshape({3}) + d.translation;
+  in.transl = base.transl.to(model.device(), at::kFloat).reshape({3}) + d.translation;
   return in;
 }
 
@@ -104,6 +104,15 @@ struct MaskView {
   int edge_scale = 1;
   at::Tensor contour_ok;  // (H,W) bool: skin or background, no other label within 2 px
 };
+
+// The view's tensors on `device`.
+MaskView to_device(MaskView v, at::Device device) {
+  for (at::Tensor* t : {&v.rotation, &v.translation, &v.outside, &v.skin_pixels, &v.garment_pixels,
+                        &v.centre, &v.edge_distance, &v.contour_ok}) {
+    if (t->defined()) *t = t->to(device);
+  }
+  return v;
+}
 
 // Points (V,3) → index coordinates (V,2) of their projections (pixel centres at integers).
 at::Tensor project(const MaskView& v, const at::Tensor& points) {
@@ -259,31 +268,41 @@ struct Objective {
   at::Tensor total, silhouette_px, skin_px;
 };
 
+// BodyDeltas on `device`, differentiably (no copy where they are there).
+BodyDeltas to_device(const BodyDeltas& d, at::Device device) {
+  const auto on = [&](const at::Tensor& t) { return t.defined() ? t.to(device) : t; };
+  return {on(d.rotations), on(d.translation), on(d.betas)};
+}
+
+// The objective on `device`: the views (made on the CPU) and the body model are copied there;
+// the nearest-coverage searches run on the CPU.
 class BodyObjective {
  public:
-  BodyObjective(std::vector<MaskView> views, const body::BodyModel& model,
-                const body::BodyParams& given, const Stage1Config& cfg)
-      : views_(std::move(views)),
-        model_(model),
-        given_(given),
-        cfg_(cfg),
-        coverage_(coverage_table(model.num_vertices(), model.faces())) {}
+  BodyObjective(const std::vector<MaskView>& views, const body::BodyModel& model,
+                const body::BodyParams& given, const Stage1Config& cfg, at::Device device)
+      : model_(model.to_device(device)), given_(given), cfg_(cfg), device_(device) {
+    for (const MaskView& v : views) views_.push_back(to_device(v, device));
+    const CoverageTable t = coverage_table(model.num_vertices(), model.faces());
+    coverage_ = {t.corners.to(device), t.weights.to(device)};
+  }
 
   std::size_t num_views() const { return views_.size(); }
   std::int64_t num_betas() const {
     return std::min(model_.num_betas(), model_.shape_vector(given_).size(0));
   }
 
-  // Over every `stride`-th view starting at `first` (all views by default).
-  Objective operator()(const BodyDeltas& d, std::size_t first = 0, std::size_t stride = 1) const {
+  // Over every `stride`-th view starting at `first` (all views by default); `deltas` anywhere.
+  Objective operator()(const BodyDeltas& deltas, std::size_t first = 0,
+                       std::size_t stride = 1) const {
     const bool garments = cfg_.body_lambda_garment > 0;
+    const BodyDeltas d = to_device(deltas, device_);
     // The garment term moves pose and placement only: through the shape it would fatten the body
     // into its clothes.
     const OffsetBody body = offset_body(model_, given_, d);
     const at::Tensor& v = body.vertices;
     const at::Tensor& posed_only = body.shape_fixed_vertices;
-    at::Tensor silhouette = at::zeros({}), skin = at::zeros({}), garment = at::zeros({}),
-               contour = at::zeros({});
+    const auto zero = [&] { return at::zeros({}, at::device(device_)); };
+    at::Tensor silhouette = zero(), skin = zero(), garment = zero(), contour = zero();
     std::size_t used = 0;
     for (std::size_t i = first; i < views_.size(); i += stride, ++used) {
       const MaskView& view = views_[i];
@@ -336,7 +355,7 @@ class BodyObjective {
       const auto near = edge_distance_at(view, xy.detach()).abs() < 3.0;
       selected = ((cosine.abs() < kRimCosine) & inside & ok & near).nonzero().view({-1});
     }
-    if (selected.numel() == 0) return at::zeros({});
+    if (selected.numel() == 0) return at::zeros({}, at::device(device_));
     const auto e = view.unit * edge_distance_at(view, xy.index_select(0, selected));
     const auto e2 = e.pow(2);
     return (e2 / (e2 + 1.0)).mean();
@@ -353,16 +372,17 @@ class BodyObjective {
   // in `cover`; only those points are rebuilt with it (the same gradient, a smaller graph).
   at::Tensor uncovered_px(const MaskView& view, const at::Tensor& vertices,
                           const geometry::PlaneIndex& cover, const at::Tensor& pixels) const {
-    const auto nearest = cover.nearest(pixels);
+    const auto nearest = cover.nearest(pixels).to(device_);
     const auto gap =
         (project(view, coverage_points_at(coverage_, vertices, nearest)) - pixels).norm(2, 1);
     return view.unit * (gap - view.skin_tolerance).clamp_min(0);
   }
 
   std::vector<MaskView> views_;
-  const body::BodyModel& model_;
+  body::BodyModel model_;
   const body::BodyParams& given_;
   const Stage1Config& cfg_;
+  at::Device device_;
   CoverageTable coverage_;
 };
 
@@ -407,7 +427,7 @@ at::Tensor body_prior(const BodyDeltas& d, const BodyPrior& w) {
 
 at::Tensor distance_to_foreground(const at::Tensor& foreground) {
   const std::int64_t h = foreground.size(0), w = foreground.size(1);
-  const auto fg = foreground.to(at::kBool).contiguous();
+  const auto fg = foreground.to(at::kCPU, at::kBool).contiguous();
   const bool* in = fg.data_ptr<bool>();
   auto out = at::empty({h, w}, at::kFloat);
   if (h == 0 || w == 0) return out;
@@ -448,13 +468,16 @@ at::Tensor signed_distance_to_outline(const at::Tensor& coverage, int scale) {
 
 BodyRefinement refine_body(const std::vector<View>& views, const body::BodyModel& model,
                            const body::BodyParams& given, const Stage1Config& cfg,
-                           const Checkpointer* checkpoints, int checkpoint_every) {
+                           const Checkpointer* checkpoints, int checkpoint_every,
+                           at::Device device) {
   BodyRefinement out;
-  std::vector<MaskView> mv = mask_views(views, model, given, cfg);
+  const std::vector<MaskView> mv = mask_views(views, model, given, cfg);
   require(!mv.empty(), "stage1.refine_body",
           "no training view has a label mask to fit the body to");
-  const BodyObjective objective(std::move(mv), model, given, cfg);
-  BodyDeltas d{at::zeros({kRefinedJoints, 3}), at::zeros({3}), at::zeros({objective.num_betas()})};
+  const BodyObjective objective(mv, model, given, cfg, device);
+  const auto on_device = at::device(device);
+  BodyDeltas d{at::zeros({kRefinedJoints, 3}, on_device), at::zeros({3}, on_device),
+               at::zeros({objective.num_betas()}, on_device)};
   std::vector<ParamGroup> groups{
       {"body_rotations", &d.rotations, cfg.body_lr_pose, true},
       {"body_translation", &d.translation, cfg.body_lr_translation, true}};

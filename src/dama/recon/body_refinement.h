@@ -43,11 +43,13 @@ struct BodyRefinement {
   int pullbacks = 0;  // halvings towards the given fit forced by self-intersection growth
 };
 
-// Refines `given` on the views that have masks. `checkpoints` (optional) makes the run resumable
-// under the stage name "body".
+// Refines `given` on the views that have masks (CPU tensors). `checkpoints` (optional) makes the
+// run resumable under the stage name "body". The optimisation runs on `device` (the views and
+// the body model copied there; the nearest-point searches on the CPU); the result is on the CPU.
 BodyRefinement refine_body(const std::vector<View>& views, const body::BodyModel& model,
                            const body::BodyParams& given, const Stage1Config& config,
-                           const Checkpointer* checkpoints = nullptr, int checkpoint_every = 0);
+                           const Checkpointer* checkpoints = nullptr, int checkpoint_every = 0,
+                           at::Device device = at::kCPU);
 
 // The refined quantities, as offsets from a body fit.
 struct BodyDeltas {

@@ -35,8 +35,9 @@ class StageOptimizer {
   std::unique_ptr<torch::optim::Adam> adam_;
 };
 
-// checkpoints/<stage>.pt (in progress) and checkpoints/<stage>.done.pt (finished), atomic; their
-// tensors are written from the CPU, so a run resumes on any device.
+// checkpoints/<stage>.pt (in progress) and checkpoints/<stage>.done.pt (finished), atomic; the
+// parameters are written from the CPU and Adam's moments from their device, and every tensor is
+// read onto the device the resumed stage runs on, so a run resumes on any device.
 class Checkpointer {
  public:
   Checkpointer(std::filesystem::path dir, bool resume);

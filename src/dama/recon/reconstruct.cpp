@@ -154,11 +154,12 @@ avatar::LayeredAvatar run_stages(const StageContext& ctx, const ReconstructOptio
 
 // Replaces the given fit by its refinement (kept as ref.given_params).
 void refine_body_fit(const TrainingData& data, const model::BodyRig& rig, const ReconConfig& config,
-                     const Checkpointer& checkpoints, avatar::BodyReference& ref,
+                     const Checkpointer& checkpoints, at::Device device, avatar::BodyReference& ref,
                      ReconstructSummary& summary) {
   StageTimer t(summary.stage_seconds["body_fit"]);
-  const BodyRefinement fit = refine_body(data.train, rig.coarse, ref.params, config.stage1,
-                                         &checkpoints, std::max(1, config.checkpoint_every));
+  const BodyRefinement fit =
+      refine_body(data.train, rig.coarse, ref.params, config.stage1, &checkpoints,
+                  std::max(1, config.checkpoint_every), device);
   log_info("stage 1: body fit, vertices outside the silhouettes by ", fit.silhouette_given_px,
            " px → ", fit.silhouette_refined_px, " px (at 256²), objective ", fit.loss_given, " → ",
            fit.loss_refined, ", self-intersections ", fit.self_intersections_given, " → ",
@@ -189,7 +190,7 @@ ReconstructSummary reconstruct(const ReconstructOptions& o) {
   if (o.resume) remove_stale_temporaries_in(o.out);  // files a killed run was writing
   const Checkpointer checkpoints(o.out / "checkpoints", o.resume);
   if (o.config.method == "dama" && o.config.stage1.refine_body)
-    refine_body_fit(data, rig, o.config, checkpoints, ref, summary);
+    refine_body_fit(data, rig, o.config, checkpoints, device, ref, summary);
   StageContext ctx;
   ctx.data = &data;
   ctx.rig = &rig;

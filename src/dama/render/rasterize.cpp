@@ -4,6 +4,7 @@
 // one custom autograd function.
 #include "dama/render/rasterize.h"
 
+#include <c10/core/DeviceGuard.h>
 #include <torch/torch.h>
 
 #include <array>
@@ -242,6 +243,8 @@ template <typename S>
 variable_list forward_cuda(AutogradContext* ctx, const at::Tensor& means, const at::Tensor& quats,
                            const at::Tensor& scales, const at::Tensor& opacities,
                            const at::Tensor& features, const cpu::CameraParams& cam) {
+  // The kernels and their buffers go to the current device: make it the splats' (cuda:N).
+  const c10::DeviceGuard on_splats_device(means.device());
   const cpu::SplatInputs<S> in = splat_inputs<S>(means, quats, scales, opacities, features);
   const int64_t H = cam.height, W = cam.width, C = in.channels;
   const auto opts = means.options();
@@ -266,6 +269,7 @@ variable_list forward_cuda(AutogradContext* ctx, const at::Tensor& means, const 
 template <typename S>
 variable_list backward_cuda(AutogradContext* ctx, const variable_list& grads) {
   const BackwardInputs<S> b = backward_inputs<S>(ctx, grads);
+  const c10::DeviceGuard on_splats_device(b.saved[0].device());
   auto& sd = ctx->saved_data;
   const auto* state =
       reinterpret_cast<const cuda::ForwardState*>(sd["cuda_state"].toTensor().data_ptr<uint8_t>());
