@@ -8,13 +8,17 @@
 #            scripts/device_deps.sh gathered into build-device-deps/ (carry it there), then the
 #            tests that compare CUDA with the CPU (the *Cuda* tests of the rasterizer, stage 3,
 #            the body model, the body-fit refinement and the composition)
-#   paper    a synthetic subject at 1024² (dama synth) and a timed `paper`-preset reconstruction
-#            of it with --device cuda (limit DAMA_DEVICE_PAPER_SECONDS, default 420), then dama eval
-# and writes
-#   $OUT/device_check.log    everything printed
+#   paper    a synthetic subject at 1024² (dama synth, into build-device-work/) and a timed
+#            `paper`-preset reconstruction of it with --device cuda (limit DAMA_DEVICE_PAPER_SECONDS,
+#            default 420, and no later than the budget allows), then dama eval --device cuda
+# within a budget of DAMA_DEVICE_BUDGET_SECONDS (default 560) from its start: a phase that cannot
+# finish in what is left is not started (the paper phase needs 150 s), and writes
+#   $OUT/device_check.log    everything printed, as it is printed
 #   $OUT/device_check.json   {"kernels": <test_cuda_kernels --json>, "bench": <bench_cuda_rasterizer --json>,
 #                             "kernels_exit_status", "dama": <phase status>, "paper": <phase status,
-#                             seconds, metrics>}
+#                             seconds, summary (stage seconds), metrics>}, rewritten after each phase
+#   $OUT/paper_progress.log  the reconstruction's progress lines (stage, iteration, rate, ETA)
+#   $OUT/paper_summary.json, $OUT/paper_metrics.json
 # Exit status: that of the kernel comparison (0 passed, 1 failed, 77 no GPU; 0 without that
 # phase); 2 when a build fails.
 #   OUT=/tmp/out scripts/device_check.sh [kernels] [dama] [paper]   (default: all three)
@@ -26,12 +30,21 @@ log="$out/device_check.log"
 build_dir="${DAMA_DEVICE_BUILD_DIR:-build-device}"
 : > "$log"
 say() { echo "$@" | tee -a "$log"; }
+script_start=$(date +%s)
+seconds_left() { echo $((${DAMA_DEVICE_BUDGET_SECONDS:-560} - ($(date +%s) - script_start))); }
 
 say "device_check: $(date -u +%FT%TZ) on $(hostname)"
 nvidia-smi --query-gpu=name,driver_version,memory.total --format=csv,noheader 2>&1 | tee -a "$log"
 nvcc --version 2>&1 | tail -1 | tee -a "$log"
 
 if [ $# -eq 0 ]; then phases=(kernels dama paper); else phases=("$@"); fi
+# The figures so far into device_check.json (after every phase: a run cut short keeps them).
+write_figures() {
+  printf '{"kernels": %s, "bench": %s, "kernels_exit_status": %s, "dama": %s, "paper": %s}\n' \
+    "$(cat "$out/kernels.json" 2> /dev/null || echo null)" \
+    "$(cat "$out/bench.json" 2> /dev/null || echo null)" "$kernels_status" "$dama_status" \
+    "$paper_status" > "$out/device_check.json"
+}
 has() { [[ " ${phases[*]} " == *" $1 "* ]]; }
 generator=()
 command -v ninja > /dev/null && generator=(-G Ninja)
@@ -55,6 +68,7 @@ if has kernels; then
   exit_status=$kernels_status
   "$build_dir/bench_cuda_rasterizer" --json "$out/bench.json" 2>&1 | tee -a "$log"
 fi
+write_figures
 
 deps="$PWD/${DAMA_DEVICE_DEPS:-build-device-deps}"
 full_dir="${DAMA_DEVICE_FULL_DIR:-build-device-full}"
@@ -95,34 +109,43 @@ if has dama; then
     done
     dama_status="$dama_status}"
   fi
+  write_figures
 fi
 if has paper; then
+  left=$(seconds_left)
   if [ ! -x "$dama" ]; then
     paper_status='"not run: dama is not built (phase dama)"'
+  elif [ "$left" -lt 150 ]; then
+    paper_status="\"not run: $left s of the budget left\""
   else
-    w="$out/paper"
+    w="${DAMA_DEVICE_WORK:-build-device-work}"
     rm -rf "$w/avatar"
+    start=$(date +%s)
     [ -f "$w/data/scene.json" ] || "$dama" --quiet synth --subject 0 --res 1024 --fit-noise-deg 0 \
       --fit-noise-shape 0 --fit-noise-transl 0 --out "$w/data" >> "$log" 2>&1
+    say "device_check: synthetic subject at 1024² in $(($(date +%s) - start)) s"
+    # What is left after the evaluation's 60 s, and no more than the phase's own limit.
+    limit=$(($(seconds_left) - 60))
+    [ "$limit" -gt "${DAMA_DEVICE_PAPER_SECONDS:-420}" ] && limit=${DAMA_DEVICE_PAPER_SECONDS:-420}
     start=$(date +%s)
-    timeout "${DAMA_DEVICE_PAPER_SECONDS:-420}" "$dama" reconstruct --data "$w/data" \
-      --out "$w/avatar" --preset paper --device cuda 2>&1 | tr '\r' '\n' | tail -40 >> "$log"
+    timeout "$limit" "$dama" reconstruct --data "$w/data" --out "$w/avatar" --preset paper \
+      --device cuda 2>&1 | tr '\r' '\n' > "$out/paper_progress.log"
     rc=${PIPESTATUS[0]}
     seconds=$(($(date +%s) - start))
-    say "device_check: paper preset at 1024², exit $rc after $seconds s"
+    say "device_check: paper preset at 1024², exit $rc after $seconds s (limit $limit s)"
+    tail -25 "$out/paper_progress.log" >> "$log"
+    summary=null
     metrics=null
-    if [ "$rc" = 0 ] && "$dama" eval --avatar "$w/avatar" --data "$w/data" --device cuda >> "$log" 2>&1; then
-      metrics="$(cat "$w/avatar/metrics.json")"
+    if [ "$rc" = 0 ]; then
+      cp "$w/avatar/summary.json" "$out/paper_summary.json" && summary="$(cat "$out/paper_summary.json")"
+      if timeout "$(($(seconds_left) > 30 ? $(seconds_left) : 30))" "$dama" eval \
+           --avatar "$w/avatar" --data "$w/data" --device cuda >> "$log" 2>&1; then
+        cp "$w/avatar/metrics.json" "$out/paper_metrics.json" && metrics="$(cat "$out/paper_metrics.json")"
+      fi
     fi
-    paper_status="{\"exit_status\": $rc, \"seconds\": $seconds, \"metrics\": $metrics}"
+    paper_status="{\"exit_status\": $rc, \"seconds\": $seconds, \"limit_seconds\": $limit, \"summary\": $summary, \"metrics\": $metrics}"
   fi
+  write_figures
 fi
-
-{
-  printf '{"kernels": %s, "bench": %s, "kernels_exit_status": %s, "dama": %s, "paper": %s}\n' \
-    "$(cat "$out/kernels.json" 2> /dev/null || echo null)" \
-    "$(cat "$out/bench.json" 2> /dev/null || echo null)" "$kernels_status" "$dama_status" \
-    "$paper_status"
-} > "$out/device_check.json"
-say "device_check: figures in $out/device_check.json"
+say "device_check: figures in $out/device_check.json after $(($(date +%s) - script_start)) s"
 exit "$exit_status"
