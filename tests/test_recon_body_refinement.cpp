@@ -205,14 +205,22 @@ TEST(BodyRefinement, OnACudaDeviceTheArmAndTranslationAreRecoveredAsOnTheCpu) {
   EXPECT_FALSE(cuda.params.body_pose.requires_grad());
   // The same objective (the views, the body and the searches are the same data there).
   EXPECT_NEAR(cuda.loss_given, cpu.loss_given, 1e-4 * cpu.loss_given);
-  // Float sums in another order over 800 steps: the same fit within noise.
+  // Float sums in another order over 800 steps: the same fit within noise, as good as the CPU's.
   const double apart_mm =
       1000 * (model.pose(cuda.params).vertices - model.pose(cpu.params).vertices)
                  .norm(2, 1)
                  .max()
                  .item<double>();
   std::cout << "CUDA and CPU refined bodies at most " << apart_mm << " mm apart\n";
-  EXPECT_LE(apart_mm, 3.0);
+  EXPECT_LE(apart_mm, 5.0);
+  auto arm = [&](const body::BodyParams& p) {
+    const auto j = model.pose(p).joints;
+    return j[body::kLeftWrist] - j[body::kLeftShoulder];
+  };
+  EXPECT_LE(angle_between_deg(arm(cuda.params), arm(s.truth)), 2.0);
+  EXPECT_LE(
+      (model.pose(cuda.params).joints[0] - model.pose(s.truth).joints[0]).norm().item<double>(),
+      0.005);
   EXPECT_NEAR(cuda.loss_refined, cpu.loss_refined, 0.1 * cpu.loss_refined);
   EXPECT_EQ(cuda.self_intersections_refined, cpu.self_intersections_refined);
 }
