@@ -93,11 +93,15 @@ void write_outputs(const avatar::LayeredAvatar& avatar, const StageContext& ctx,
   avatar::export_splats(avatar, ctx.canonical.surface, out / "export" / "canonical");
   for (std::size_t v = 0; v < ctx.data->test.size(); ++v) {
     const auto& cam = ctx.data->test[v].camera;
-    io::write_png(out / "renders" / (cam.name + "_full.png"),
-                  avatar::render_avatar(avatar, ctx.posed.surface, cam).rgb);
+    const auto render = [&](const std::vector<int>& layers) {  // on the loops' device
+      return avatar::render_avatar(avatar, ctx.posed.surface, cam, layers, {1.f, 1.f, 1.f},
+                                   ctx.loop.device)
+          .rgb;
+    };
+    io::write_png(out / "renders" / (cam.name + "_full.png"), render({}));
     for (int l = 0; l < static_cast<int>(avatar.layers.size()); ++l) {
       io::write_png(out / "renders" / (cam.name + "_" + avatar.layers[l].name + ".png"),
-                    avatar::render_avatar(avatar, ctx.posed.surface, cam, {l}).rgb);
+                    render({l}));
     }
   }
 }
@@ -109,15 +113,18 @@ void write_outputs(const avatar::LayeredAvatar& avatar, const StageContext& ctx,
 std::pair<double, double> train_view_label_miou(const StageContext& ctx,
                                                 const LiftedLabels& lifted) {
   at::NoGradGuard no_grad;
-  const auto geometry = model::to_world(lifted.gaussians, ctx.posed.surface);
-  const auto features = at::one_hot(lifted.face_labels - 1, kNumLabels - 1).to(at::kFloat);
+  // Rendered on the loops' device, counted on the CPU.
+  const at::Device device = ctx.loop.device;
+  const auto geometry = model::to_world(model::to_device(lifted.gaussians, device), ctx.loop.posed);
+  const auto features = at::one_hot(lifted.face_labels - 1, kNumLabels - 1).to(device, at::kFloat);
   eval::Confusion all(kNumLabels), on_body(kNumLabels);
   for (const auto& view : ctx.data->train) {
     const auto r = render::rasterize(
         {geometry.means, geometry.quats, geometry.scales, geometry.opacities, features},
         view.camera);
-    const auto pred =
-        at::where(r.alpha.squeeze(2) > 0.5, r.features.argmax(2) + 1, at::zeros({}, at::kLong));
+    const auto pred = at::where(r.alpha.squeeze(2) > 0.5, r.features.argmax(2) + 1,
+                                at::zeros({}, r.features.options().dtype(at::kLong)))
+                          .cpu();
     all.add(pred, view.mask);
     const auto both = (pred > 0) & (view.mask > 0);
     on_body.add(pred.masked_select(both).view({1, -1}),
