@@ -164,26 +164,43 @@ TEST(BodyError, NamesTheWorstJointAndAveragesOverThePelvisAndTwentyOneJoints) {
   EXPECT_NEAR(eval::body_error(model, s.truth, s.truth).joint_mm, 0, 1e-9);
 }
 
-TEST(BodyRefinement, RecoversASwungArmAndATranslation) {
-  Subject& s = subject();
-  const auto& model = s.rig->coarse;
+namespace {
+
+// The subject's fit with the left arm swung 10° and the pelvis shifted 3 cm.
+body::BodyParams swung_arm_and_shifted(const Subject& s) {
   body::BodyParams given =
       rotated_joint(s.truth, body::kLeftShoulder, at::tensor({0.f, 0.f, 1.f}), 10 * kDeg);
   given.transl = s.truth.transl + at::tensor({0.03f, 0.f, 0.f});
-  const recon::Stage1Config cfg;
-  const recon::BodyRefinement r = recon::refine_body(s.data.train, model, given, cfg);
+  return given;
+}
 
-  auto arm = [&](const body::BodyParams& p) {
-    const auto j = model.pose(p).joints;
+// How far `p` leaves the truth: the left arm's direction (degrees) and the pelvis (mm).
+struct ArmAndPelvis {
+  double arm_deg, pelvis_mm;
+};
+ArmAndPelvis from_the_truth(const Subject& s, const body::BodyParams& p) {
+  const auto& model = s.rig->coarse;
+  auto arm = [&](const body::BodyParams& q) {
+    const auto j = model.pose(q).joints;
     return j[body::kLeftWrist] - j[body::kLeftShoulder];
   };
-  auto pelvis = [&](const body::BodyParams& p) { return model.pose(p).joints[0]; };
-  EXPECT_NEAR(angle_between_deg(arm(given), arm(s.truth)), 10, 1.5);  // what is to be found
-  std::cout << "arm " << angle_between_deg(arm(r.params), arm(s.truth)) << "° and pelvis "
-            << 1000 * (pelvis(r.params) - pelvis(s.truth)).norm().item<double>()
-            << " mm from the truth\n";
-  EXPECT_LE(angle_between_deg(arm(r.params), arm(s.truth)), 2.0);
-  EXPECT_LE((pelvis(r.params) - pelvis(s.truth)).norm().item<double>(), 0.005);
+  auto pelvis = [&](const body::BodyParams& q) { return model.pose(q).joints[0]; };
+  return {angle_between_deg(arm(p), arm(s.truth)),
+          1000 * (pelvis(p) - pelvis(s.truth)).norm().item<double>()};
+}
+
+}  // namespace
+
+TEST(BodyRefinement, RecoversASwungArmAndATranslation) {
+  Subject& s = subject();
+  const body::BodyParams given = swung_arm_and_shifted(s);
+  const recon::BodyRefinement r =
+      recon::refine_body(s.data.train, s.rig->coarse, given, recon::Stage1Config());
+  EXPECT_NEAR(from_the_truth(s, given).arm_deg, 10, 1.5);  // what is to be found
+  const ArmAndPelvis e = from_the_truth(s, r.params);
+  std::cout << "arm " << e.arm_deg << "° and pelvis " << e.pelvis_mm << " mm from the truth\n";
+  EXPECT_LE(e.arm_deg, 2.0);
+  EXPECT_LE(e.pelvis_mm, 5.0);
   EXPECT_LT(r.silhouette_refined_px, r.silhouette_given_px);
   EXPECT_LT(r.loss_refined, r.loss_given);
   EXPECT_LE(r.self_intersections_refined, r.self_intersections_given);
@@ -193,9 +210,7 @@ TEST(BodyRefinement, OnACudaDeviceTheArmAndTranslationAreRecoveredAsOnTheCpu) {
   if (!torch::cuda::is_available()) GTEST_SKIP() << "libtorch sees no CUDA device";
   Subject& s = subject();
   const auto& model = s.rig->coarse;
-  body::BodyParams given =
-      rotated_joint(s.truth, body::kLeftShoulder, at::tensor({0.f, 0.f, 1.f}), 10 * kDeg);
-  given.transl = s.truth.transl + at::tensor({0.03f, 0.f, 0.f});
+  const body::BodyParams given = swung_arm_and_shifted(s);
   const recon::Stage1Config cfg;
   const recon::BodyRefinement cpu = recon::refine_body(s.data.train, model, given, cfg);
   const recon::BodyRefinement cuda =
@@ -213,14 +228,9 @@ TEST(BodyRefinement, OnACudaDeviceTheArmAndTranslationAreRecoveredAsOnTheCpu) {
                  .item<double>();
   std::cout << "CUDA and CPU refined bodies at most " << apart_mm << " mm apart\n";
   EXPECT_LE(apart_mm, 5.0);
-  auto arm = [&](const body::BodyParams& p) {
-    const auto j = model.pose(p).joints;
-    return j[body::kLeftWrist] - j[body::kLeftShoulder];
-  };
-  EXPECT_LE(angle_between_deg(arm(cuda.params), arm(s.truth)), 2.0);
-  EXPECT_LE(
-      (model.pose(cuda.params).joints[0] - model.pose(s.truth).joints[0]).norm().item<double>(),
-      0.005);
+  const ArmAndPelvis e = from_the_truth(s, cuda.params);
+  EXPECT_LE(e.arm_deg, 2.0);
+  EXPECT_LE(e.pelvis_mm, 5.0);
   EXPECT_NEAR(cuda.loss_refined, cpu.loss_refined, 0.1 * cpu.loss_refined);
   EXPECT_EQ(cuda.self_intersections_refined, cpu.self_intersections_refined);
 }
