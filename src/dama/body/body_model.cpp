@@ -15,7 +15,7 @@ namespace {
 // Zero-pads or truncates a coefficient vector to n entries on `device`; warns when non-zero
 // values drop.
 at::Tensor fit_length(const at::Tensor& v, int64_t n, const char* what, at::Device device) {
-  const at::Tensor flat =
+  at::Tensor flat =
       v.defined() ? v.to(device, at::kFloat).reshape({-1}) : at::zeros({0}, at::device(device));
   if (flat.numel() == n) return flat;
   if (flat.numel() < n) return at::cat({flat, at::zeros({n - flat.numel()}, flat.options())});
@@ -39,7 +39,7 @@ at::Tensor batched_vertex_normals(const at::Tensor& v, const at::Tensor& faces) 
   return geometry::unit_vectors(acc, 1e-20);
 }
 
-void require_shape(const at::Tensor& t, std::vector<int64_t> shape, const std::string& what,
+void require_shape(const at::Tensor& t, const std::vector<int64_t>& shape, const std::string& what,
                    const std::string& source) {
   require(t.defined(), source, what + " is missing");
   require(t.sizes().vec() == shape, source,
