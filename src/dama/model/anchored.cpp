@@ -82,6 +82,10 @@ at::Tensor on(const at::Tensor& t, at::Device device) {
   return t.defined() ? t.to(device) : t;
 }
 
+at::Tensor detached_on(const at::Tensor& t, at::Device device) {
+  return t.defined() ? t.detach().to(device) : t;
+}
+
 // `f` applied to each tensor of `g` (undefined ones included).
 template <class F>
 AnchoredGaussians map_tensors(const AnchoredGaussians& g, F f) {
@@ -107,15 +111,12 @@ AnchorSurface to_device(const AnchorSurface& s, at::Device device) {
 }
 
 AnchoredGaussians to_device(const AnchoredGaussians& g, at::Device device) {
-  return map_tensors(g,
-                     [&](const at::Tensor& t) { return on(t.defined() ? t.detach() : t, device); });
+  return map_tensors(g, [&](const at::Tensor& t) { return detached_on(t, device); });
 }
 
 GaussianGeometry to_device(const GaussianGeometry& g, at::Device device) {
-  const auto detached = [&](const at::Tensor& t) {
-    return on(t.defined() ? t.detach() : t, device);
-  };
-  return {detached(g.means), detached(g.quats), detached(g.scales), detached(g.opacities)};
+  return {detached_on(g.means, device), detached_on(g.quats, device), detached_on(g.scales, device),
+          detached_on(g.opacities, device)};
 }
 
 AnchoredGaussians select_gaussians(const AnchoredGaussians& g, const at::Tensor& idx) {
