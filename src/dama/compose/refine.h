@@ -20,8 +20,8 @@ struct RefineOptions {
   double lr_position = 0.0016;  // × the camera distance, like stage 3's rate × the rig radius
   double mask_weight = 10;      // the paper's stage-3 mask weight
   std::uint64_t seed = 0;
-  std::string device =
-      "auto";  // where the loop runs: cpu, cuda, cuda:N, auto (render::select_device)
+  // Where the loop runs: cpu, cuda, cuda:N or auto (render::select_device).
+  std::string device = "auto";
 };
 
 struct RefineReport {

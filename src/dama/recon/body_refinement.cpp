@@ -51,22 +51,26 @@ void distance_transform_1d(const std::vector<double>& f, std::vector<double>& d)
   }
 }
 
-// The body model's inputs for `base` moved by `d`: pose (55,3), shape (S), translation (3).
-struct OffsetInputs {
+// The body model's inputs: pose (55,3), shape (S), translation (3), on the model's device.
+struct ModelInputs {
   at::Tensor pose, shape, transl;
 };
 
-OffsetInputs offset_inputs(const body::BodyModel& model, const body::BodyParams& base,
-                           const BodyDeltas& d) {
-  const auto full = model.full_pose(base);  // (55,3)
-  OffsetInputs in;
-  in.pose =
-      at::cat({full.slice(0, 0, kRefinedJoints) + d.rotations, full.slice(0, kRefinedJoints)});
-  in.shape = model.shape_vector(base);  // (S)
+ModelInputs model_inputs(const body::BodyModel& model, const body::BodyParams& p) {
+  return {model.full_pose(p), model.shape_vector(p),
+          p.transl.to(model.device(), at::kFloat).reshape({3})};
+}
+
+// `base` moved by `d`.
+ModelInputs offset_inputs(const ModelInputs& base, const BodyDeltas& d) {
+  ModelInputs in;
+  in.pose = at::cat(
+      {base.pose.slice(0, 0, kRefinedJoints) + d.rotations, base.pose.slice(0, kRefinedJoints)});
+  in.shape = base.shape;
   if (d.betas.defined() && d.betas.numel() > 0)
     in.shape = at::cat(
         {in.shape.slice(0, 0, d.betas.numel()) + d.betas, in.shape.slice(0, d.betas.numel())});
-  in.transl = base.transl.to(model.device(), at::kFloat).reshape({3}) + d.translation;
+  in.transl = base.transl + d.translation;
   return in;
 }
 
@@ -77,9 +81,8 @@ struct OffsetBody {
   at::Tensor vertices, normals, shape_fixed_vertices;
 };
 
-OffsetBody offset_body(const body::BodyModel& model, const body::BodyParams& base,
-                       const BodyDeltas& d) {
-  const OffsetInputs in = offset_inputs(model, base, d);
+OffsetBody offset_body(const body::BodyModel& model, const ModelInputs& base, const BodyDeltas& d) {
+  const ModelInputs in = offset_inputs(base, d);
   const auto posed =
       model.forward(at::stack({in.pose, in.pose}), at::stack({in.shape, in.shape.detach()}),
                     at::stack({in.transl, in.transl}));
@@ -280,16 +283,17 @@ class BodyObjective {
  public:
   BodyObjective(const std::vector<MaskView>& views, const body::BodyModel& model,
                 const body::BodyParams& given, const Stage1Config& cfg, at::Device device)
-      : model_(model.to_device(device)), given_(given), cfg_(cfg), device_(device) {
+      : model_(model.to_device(device)),
+        given_(model_inputs(model_, given)),
+        cfg_(cfg),
+        device_(device) {
     for (const MaskView& v : views) views_.push_back(to_device(v, device));
     const CoverageTable t = coverage_table(model.num_vertices(), model.faces());
     coverage_ = {t.corners.to(device), t.weights.to(device)};
   }
 
   std::size_t num_views() const { return views_.size(); }
-  std::int64_t num_betas() const {
-    return std::min(model_.num_betas(), model_.shape_vector(given_).size(0));
-  }
+  std::int64_t num_betas() const { return std::min(model_.num_betas(), given_.shape.size(0)); }
 
   // Over every `stride`-th view starting at `first` (all views by default); `deltas` anywhere.
   Objective operator()(const BodyDeltas& deltas, std::size_t first = 0,
@@ -380,7 +384,7 @@ class BodyObjective {
 
   std::vector<MaskView> views_;
   body::BodyModel model_;
-  const body::BodyParams& given_;
+  ModelInputs given_;  // the given fit's, computed once
   const Stage1Config& cfg_;
   at::Device device_;
   CoverageTable coverage_;
@@ -398,7 +402,7 @@ std::int64_t self_intersections(const body::BodyModel& model, const body::BodyPa
 
 at::Tensor offset_body_vertices(const body::BodyModel& model, const body::BodyParams& base,
                                 const BodyDeltas& d) {
-  const OffsetInputs in = offset_inputs(model, base, d);
+  const ModelInputs in = offset_inputs(model_inputs(model, base), d);
   return model.forward(in.pose.unsqueeze(0), in.shape.unsqueeze(0), in.transl.view({1, 3}))
       .vertices[0];
 }
