@@ -204,6 +204,23 @@ TEST(BodyRefinement, RecoversASwungArmAndATranslation) {
   EXPECT_LT(r.silhouette_refined_px, r.silhouette_given_px);
   EXPECT_LT(r.loss_refined, r.loss_given);
   EXPECT_LE(r.self_intersections_refined, r.self_intersections_given);
+  EXPECT_FALSE(r.kept_given);
+}
+
+// From the true body, steps of 20 cm in the translation end off it: the objective on all the
+// views is higher there than at the given fit, which is kept as it was.
+TEST(BodyRefinement, KeepsTheGivenFitWhenTheStepsEndAboveItsObjective) {
+  Subject& s = subject();
+  recon::Stage1Config cfg;
+  cfg.body_iterations = 10;
+  cfg.body_lr_translation = 0.2;
+  const recon::BodyRefinement r = recon::refine_body(s.data.train, s.rig->coarse, s.truth, cfg);
+  EXPECT_TRUE(r.kept_given);
+  EXPECT_TRUE(r.params.transl.equal(s.truth.transl));
+  EXPECT_TRUE(r.params.body_pose.equal(s.truth.body_pose));
+  EXPECT_TRUE(r.params.betas.equal(s.truth.betas));
+  EXPECT_EQ(r.loss_refined, r.loss_given);
+  EXPECT_EQ(r.silhouette_refined_px, r.silhouette_given_px);
 }
 
 TEST(BodyRefinement, OnACudaDeviceTheArmAndTranslationAreRecoveredAsOnTheCpu) {

@@ -47,7 +47,10 @@ py::dict reconstruct(const fs::path& data, const fs::path& out, const std::strin
                   "stage1_train_view_miou"_a = s.stage1_train_view_miou,
                   "stage2_relabelled_faces"_a = s.stage2_relabelled_faces,
                   "body_outside_given_px"_a = s.body_outside_given_px,
-                  "body_outside_refined_px"_a = s.body_outside_refined_px);
+                  "body_outside_refined_px"_a = s.body_outside_refined_px,
+                  "body_objective_given"_a = s.body_objective_given,
+                  "body_objective_refined"_a = s.body_objective_refined,
+                  "body_fit_kept_given"_a = s.body_fit_kept_given);
 }
 
 // An avatar with its body rig (built once, shared by the avatars posed from it).

@@ -398,6 +398,16 @@ std::int64_t self_intersections(const body::BodyModel& model, const body::BodyPa
   return geometry::find_self_intersections(model.pose(p).vertices, model.faces(), 0).count;
 }
 
+// `r` with the given fit as its result, and the given fit's figures as the refined ones.
+BodyRefinement kept_given(BodyRefinement r, const body::BodyParams& given) {
+  r.params = given;
+  r.kept_given = true;
+  r.loss_refined = r.loss_given;
+  r.silhouette_refined_px = r.silhouette_given_px;
+  r.self_intersections_refined = r.self_intersections_given;
+  return r;
+}
+
 }  // namespace
 
 at::Tensor offset_body_vertices(const body::BodyModel& model, const body::BodyParams& base,
@@ -531,15 +541,23 @@ BodyRefinement refine_body(const std::vector<View>& views, const body::BodyModel
   if (out.self_intersections_refined > out.self_intersections_given) {
     log_warn(
         "body fit: the refined body crosses itself more than the given one; keeping the given fit");
-    s = 0;
-    out.self_intersections_refined = out.self_intersections_given;
+    return kept_given(std::move(out), given);
   }
   const BodyDeltas final_d = scaled(d, s);
+  {
+    at::NoGradGuard no_grad;
+    const auto o = objective(final_d);
+    out.loss_refined = o.total.item<double>();
+    out.silhouette_refined_px = o.silhouette_px.item<double>();
+  }
+  // Adam on these non-smooth terms (nearest points, rim selection) can end above its start: from
+  // an exact fit at 512² it did, with a few views or all of them per step.
+  if (!(out.loss_refined < out.loss_given)) {
+    log_warn("body fit: the refinement did not lower the objective on all the views (",
+             out.loss_given, " → ", out.loss_refined, "); keeping the given fit");
+    return kept_given(std::move(out), given);
+  }
   out.params = apply(given, final_d);
-  at::NoGradGuard no_grad;
-  const auto o = objective(final_d);
-  out.loss_refined = o.total.item<double>();
-  out.silhouette_refined_px = o.silhouette_px.item<double>();
   return out;
 }
 

@@ -19,7 +19,8 @@
 // towards the given fit: a robust (Geman–McClure) penalty per joint, so that one badly wrong joint
 // can still move while an unobserved one stays where it was, and quadratic penalties on translation
 // and shape. The body models carry no joint limits; a refined body that self-intersects more than
-// the given one is pulled back towards it.
+// the given one is pulled back towards it. A refinement that ends with a higher objective than the
+// given fit's is not kept.
 #include <ATen/core/Tensor.h>
 
 #include <cstdint>
@@ -41,6 +42,9 @@ struct BodyRefinement {
   double silhouette_refined_px = 0;
   std::int64_t self_intersections_given = 0, self_intersections_refined = 0;
   int pullbacks = 0;  // halvings towards the given fit forced by self-intersection growth
+  // The given fit was kept: the refinement crossed itself more than it, or did not lower the
+  // objective on all the views.
+  bool kept_given = false;
 };
 
 // Refines `given` on the views that have masks (CPU tensors). `checkpoints` (optional) makes the

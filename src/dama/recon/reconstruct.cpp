@@ -170,9 +170,12 @@ void refine_body_fit(const TrainingData& data, const model::BodyRig& rig, const 
   log_info("stage 1: body fit, vertices outside the silhouettes by ", fit.silhouette_given_px,
            " px → ", fit.silhouette_refined_px, " px (at 256²), objective ", fit.loss_given, " → ",
            fit.loss_refined, ", self-intersections ", fit.self_intersections_given, " → ",
-           fit.self_intersections_refined);
+           fit.self_intersections_refined, fit.kept_given ? " (the given fit kept)" : "");
   summary.body_outside_given_px = fit.silhouette_given_px;
   summary.body_outside_refined_px = fit.silhouette_refined_px;
+  summary.body_objective_given = fit.loss_given;
+  summary.body_objective_refined = fit.loss_refined;
+  summary.body_fit_kept_given = fit.kept_given;
   ref.given_params = ref.params;
   ref.params = fit.params;
 }
@@ -246,6 +249,10 @@ ReconstructSummary reconstruct(const ReconstructOptions& o) {
             {"body_outside_px",
              {{"given", json_number_or_null(summary.body_outside_given_px)},
               {"refined", json_number_or_null(summary.body_outside_refined_px)}}},
+            {"body_objective",
+             {{"given", json_number_or_null(summary.body_objective_given)},
+              {"refined", json_number_or_null(summary.body_objective_refined)}}},
+            {"body_fit_kept_given", summary.body_fit_kept_given},
             {"gaussians", summary.gaussians}};
   write_json(o.out / "summary.json", j);
   return summary;

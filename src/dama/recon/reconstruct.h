@@ -30,6 +30,11 @@ struct ReconstructSummary {
   // NaN when the body was not refined.
   double body_outside_given_px = std::numeric_limits<double>::quiet_NaN();
   double body_outside_refined_px = std::numeric_limits<double>::quiet_NaN();
+  // The body fit's objective, given and refined (NaN when not refined), and whether the given
+  // fit was kept (the refinement did not lower its objective, or crossed itself more).
+  double body_objective_given = std::numeric_limits<double>::quiet_NaN();
+  double body_objective_refined = std::numeric_limits<double>::quiet_NaN();
+  bool body_fit_kept_given = false;
 };
 
 // Writes into options.out: avatar.json, layers/, body.npz (body_given.npz beside it when the
