@@ -48,7 +48,10 @@ def main():
     parser.add_argument("--config", default=None, help="a JSON object overriding the preset")
     parser.add_argument("--json", default=None, help="write the counts here too")
     args = parser.parse_args()
-    config = json.loads(args.config) if args.config else None
+    try:
+        config = json.loads(args.config) if args.config else None
+    except json.JSONDecodeError as e:
+        parser.error("--config is not JSON: %s" % e)
 
     def progress(stage, done, total, values):
         with torch.autograd.profiler.record_function("%s%s|%d" % (MARK, stage, done)):
@@ -56,8 +59,12 @@ def main():
 
     with tempfile.TemporaryDirectory(prefix="dama_count_ops_") as out:
         with torch.autograd.profiler.profile() as prof:
-            dama.reconstruct(args.data, os.path.join(out, "avatar"), preset=args.preset,
-                             config=config, device="cpu", progress=progress)
+            try:
+                dama.reconstruct(args.data, os.path.join(out, "avatar"), preset=args.preset,
+                                 config=config, device="cpu", progress=progress)
+            except dama.Error as e:
+                print("count_ops: %s" % e, file=sys.stderr)
+                return 2
 
     loops = collections.OrderedDict()  # stage → [iterations, Counter of op names]
     pending = collections.Counter()

@@ -33,3 +33,10 @@ def test_counts_the_operations_of_every_loop(tmp_path):
         assert loop["ops_per_iteration"] > 100, name
         assert loop["top"][0][1] > 1, name
         assert name in printed
+
+
+def test_a_missing_dataset_is_named_and_exits_2(tmp_path):
+    run = subprocess.run([sys.executable, str(SCRIPT), str(tmp_path / "none")],
+                         capture_output=True, text=True)
+    assert run.returncode == 2
+    assert str(tmp_path / "none" / "scene.json") in run.stderr
