@@ -128,25 +128,47 @@ TEST(Antialiasing, GradientsMatchFiniteDifferences) {
   }
 }
 
+// The kernels scale each opacity by the factor themselves and differentiate it by hand: against
+// the classic render of opacities scaled by antialiasing_factor() (libtorch ops, autograd).
 TEST(Antialiasing, RasterizeScalesTheOpacitiesByTheFactor) {
   const Camera cam = test_camera(32);
   const Batch b = random_batch(30, 0.005, 0.08);
-  Splats s{b.means, b.quats, b.scales, at::full({30}, 0.8, at::kDouble),
-           at::rand({30, 3}, at::kDouble)};
+  const Splats s{b.means, b.quats, b.scales, at::full({30}, 0.8, at::kDouble),
+                 at::rand({30, 3}, at::kDouble)};
+  const Tensor cot_features = at::randn({32, 32, 3}, at::kDouble),
+               cot_alpha = at::randn({32, 32, 1}, at::kDouble);
+  auto leaves = [](const Splats& x) {
+    return Splats{x.means.clone().requires_grad_(), x.quats.clone().requires_grad_(),
+                  x.scales.clone().requires_grad_(), x.opacities.clone().requires_grad_(),
+                  x.features.clone().requires_grad_()};
+  };
+  auto gradients = [&](const dama::render::RenderResult& r, const Splats& x) {
+    return torch::autograd::grad({(r.features * cot_features).sum() + (r.alpha * cot_alpha).sum()},
+                                 {x.means, x.quats, x.scales, x.opacities, x.features});
+  };
   RasterSettings off;
   off.antialiased = false;
   for (const double var : {dama::render::kAntialiasVariance, 0.2}) {
+    SCOPED_TRACE("variance " + std::to_string(var));
     RasterSettings on;
     on.antialiased = true;
     on.antialias_variance = var;
-    Splats scaled = s;
-    scaled.opacities = s.opacities * dama::render::antialiasing_factor(b.means, b.quats, b.scales,
-                                                                       cam, on.near_plane, var);
-    const auto a = dama::render::rasterize(s, cam, on);
+    const Splats fused = leaves(s), composed = leaves(s);
+    Splats scaled = composed;
+    scaled.opacities = composed.opacities *
+                       dama::render::antialiasing_factor(composed.means, composed.quats,
+                                                         composed.scales, cam, on.near_plane, var);
+    const auto a = dama::render::rasterize(fused, cam, on);
     const auto c = dama::render::rasterize(scaled, cam, off);
-    EXPECT_TRUE(at::equal(a.features, c.features)) << "variance " << var;
-    EXPECT_TRUE(at::equal(a.alpha, c.alpha)) << "variance " << var;
-    EXPECT_FALSE(at::equal(a.alpha, dama::render::rasterize(s, cam, off).alpha));
+    EXPECT_TRUE(at::allclose(a.features, c.features, 0, 1e-12));
+    EXPECT_TRUE(at::allclose(a.alpha, c.alpha, 0, 1e-12));
+    EXPECT_FALSE(at::allclose(a.alpha, dama::render::rasterize(s, cam, off).alpha, 0, 1e-3));
+    const auto ga = gradients(a, fused), gc = gradients(c, composed);
+    for (size_t i = 0; i < ga.size(); ++i) {
+      EXPECT_GT(gc[i].abs().max().item<double>(), 0) << "input " << i;
+      EXPECT_LE((ga[i] - gc[i]).abs().max().item<double>(), 1e-9 * gc[i].abs().max().item<double>())
+          << "input " << i;
+    }
   }
   RasterSettings bad;
   bad.antialias_variance = 0;

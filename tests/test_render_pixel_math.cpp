@@ -143,11 +143,11 @@ Run run_pixel_by_pixel(const Scene& s, const CameraParams& cam, const Cotangents
     cpu::splat_geometry(mean, quat, scale, cam, &geo);
     const double centre[2] = {projected[i].centre[0], projected[i].centre[1]};
     cpu::SplatGrads out;
-    cpu::splat_vjp(geo, scale, centre, &slots[i * G], cam, &out);
+    cpu::splat_vjp(geo, scale, s.opacities[i], centre, &slots[i * G], cam, &out);
     for (int j = 0; j < 3; ++j) r.d_means[3 * i + j] = static_cast<float>(out.mean[j]);
     for (int j = 0; j < 4; ++j) r.d_quats[4 * i + j] = static_cast<float>(out.quat[j]);
     for (int j = 0; j < 2; ++j) r.d_scales[2 * i + j] = static_cast<float>(out.scale[j]);
-    r.d_opacities[i] = static_cast<float>(slots[i * G + Slot::kOpacity]);
+    r.d_opacities[i] = static_cast<float>(out.opacity);
     for (int j = 0; j < C; ++j) {
       r.d_features[i * C + j] = static_cast<float>(slots[i * G + Slot::kFeatures + j]);
     }
@@ -194,6 +194,12 @@ TEST(PixelMath, PixelByPixelRenderMatchesForOpaqueLayersAndManyChannels) {
 
 TEST(PixelMath, PixelByPixelRenderMatchesOnTheBodyScene) {
   expect_same_render(body_scene(3000), look_at({0.4, 1.0, 2.0}, {0, 0.9, 0}, 50, 64, 64));
+}
+
+TEST(PixelMath, PixelByPixelRenderMatchesWhenAntiAliased) {
+  CameraParams cam = look_at({0.4, 1.0, 2.0}, {0, 0.9, 0}, 50, 64, 64);
+  cam.antialias_variance = 3.0 / 8;
+  expect_same_render(body_scene(3000), cam);
 }
 
 }  // namespace

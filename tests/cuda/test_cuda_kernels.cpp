@@ -70,6 +70,13 @@ std::vector<Case> cases() {
   Scene body = body_scene(20000);
   out.push_back({"opaque body, 20k surfels, 256x256", body,
                  look_at({0.4, 1.0, 2.0}, {0, 0.9, 0}, 50, 256, 256)});
+  // Anti-aliased (dama's default render): the kernels scale each opacity by the factor.
+  for (size_t k : {size_t{3}, out.size() - 1}) {
+    Case aa = out[k];
+    aa.name += ", anti-aliased";
+    aa.cam.antialias_variance = 3.0 / 8;
+    out.push_back(aa);
+  }
   return out;
 }
 

@@ -40,7 +40,13 @@ cpu::CameraParams camera_params(const geometry::Camera& camera, const RasterSett
   p.height = camera.height;
   p.near_plane = settings.near_plane;
   p.far_plane = settings.far_plane;
+  p.antialias_variance = settings.antialiased ? settings.antialias_variance : 0.0;
   return p;
+}
+
+// (N) contiguous; the kernels scale them by the anti-aliasing factor (camera_params()).
+at::Tensor flat_opacities(const Splats& splats) {
+  return splats.opacities.reshape({splats.means.size(0)}).contiguous();
 }
 
 at::Tensor pod_to_tensor(const void* data, size_t bytes) {
@@ -438,21 +444,6 @@ at::Tensor antialiasing_factor(const at::Tensor& means, const at::Tensor& quats,
   return det.abs() / (a * c - b * b).sqrt();
 }
 
-namespace {
-
-at::Tensor opacities_to_draw(const Splats& splats, const geometry::Camera& camera,
-                             const RasterSettings& settings) {
-  const at::Tensor o = splats.opacities.reshape({splats.means.size(0)});
-  if (!settings.antialiased) return o.contiguous();
-  // In double whatever the splats' dtype (as the kernels project), then rounded once.
-  const auto factor = antialiasing_factor(
-      splats.means.to(at::kDouble), splats.quats.to(at::kDouble), splats.scales.to(at::kDouble),
-      camera, settings.near_plane, settings.antialias_variance);
-  return (o * factor.to(o.scalar_type())).contiguous();
-}
-
-}  // namespace
-
 RasterStats raster_stats(const Splats& splats, const geometry::Camera& camera,
                          const RasterSettings& settings) {
   validate_splats(splats, settings);
@@ -461,8 +452,7 @@ RasterStats raster_stats(const Splats& splats, const geometry::Camera& camera,
   const cpu::CameraParams cam = camera_params(camera, settings);
   at::NoGradGuard no_grad;
   const at::Tensor means = splats.means.contiguous(), quats = splats.quats.contiguous(),
-                   scales = splats.scales.contiguous(),
-                   opacities = opacities_to_draw(splats, camera, settings),
+                   scales = splats.scales.contiguous(), opacities = flat_opacities(splats),
                    features = splats.features.contiguous();
   const ForwardState st = means.scalar_type() == at::kDouble
                               ? run_forward<double>(means, quats, scales, opacities, features, cam,
@@ -483,7 +473,7 @@ RenderResult rasterize(const Splats& splats, const geometry::Camera& camera,
   const cpu::CameraParams cam = camera_params(camera, settings);
   const variable_list out = RasterizeFunction::apply(
       splats.means.contiguous(), splats.quats.contiguous(), splats.scales.contiguous(),
-      opacities_to_draw(splats, camera, settings), splats.features.contiguous(), cam,
+      flat_opacities(splats), splats.features.contiguous(), cam,
       static_cast<int64_t>(settings.tile_size));
 
   RenderResult r;

@@ -436,7 +436,7 @@ void project(const SplatInputs<S>& in, const CameraParams& cam, ProjectedSplat<S
       for (int k = 0; k < 2; ++k) scale[k] = in.scales[2 * i + k];
       SplatGeometry g;
       visible[i] = splat_geometry(mean, quat, scale, cam, &g) &&
-                   project_splat(g, static_cast<double>(in.opacities[i]), cam, &projected[i]);
+                   project_splat(g, drawn_opacity(g, in.opacities[i], cam), cam, &projected[i]);
     }
   });
 }
@@ -559,11 +559,11 @@ void backward_splats(const SplatInputs<S>& in, const CameraParams& cam,
       const double centre[2] = {static_cast<double>(projected[id].centre[0]),
                                 static_cast<double>(projected[id].centre[1])};
       SplatGrads out;
-      splat_vjp(g, scale, centre, sum.data(), cam, &out);
+      splat_vjp(g, scale, in.opacities[id], centre, sum.data(), cam, &out);
       for (int j = 0; j < 3; ++j) grads.means[3 * id + j] = static_cast<S>(out.mean[j]);
       for (int j = 0; j < 4; ++j) grads.quats[4 * id + j] = static_cast<S>(out.quat[j]);
       for (int j = 0; j < 2; ++j) grads.scales[2 * id + j] = static_cast<S>(out.scale[j]);
-      grads.opacities[id] = static_cast<S>(sum[Slot::kOpacity]);
+      grads.opacities[id] = static_cast<S>(out.opacity);
       for (int j = 0; j < C; ++j) {
         grads.features[static_cast<int64_t>(id) * C + j] = static_cast<S>(sum[Slot::kFeatures + j]);
       }

@@ -37,6 +37,9 @@ struct CameraParams {
   int height;
   double near_plane;
   double far_plane;
+  // > 0: each opacity is drawn scaled by the anti-aliasing factor with this σ² (px²,
+  // drawn_opacity()); 0: as given.
+  double antialias_variance = 0;
 };
 
 // What the per-pixel kernels need of one visible splat.
@@ -145,6 +148,73 @@ DAMA_HOST_DEVICE inline bool splat_geometry(const double* mean, const double* qu
          std::isfinite(g->hy);
 }
 
+// Mip-splatting's anti-aliasing factor for a surfel (docs/rasterizer.md): |det JA| /
+// √det(JA (JA)ᵀ + σ² I), JA the (2,2) Jacobian of the splat's (u, v) → pixel map at its centre.
+// Its columns come from the rows of M: JA[r][c] = (M_r[c] − (M_r[2] / z) M_w[c]) / z, z = M_w[2]
+// (the centre's depth, K's last row being 0 0 1), r = u, v and c = u, v.
+struct AntialiasTerms {
+  double ju[2], jv[2];  // the rows of JA
+  double det;           // det JA
+  double a, b, c;       // JA (JA)ᵀ + σ² I = [[a, b], [b, c]]
+  double factor;
+};
+
+DAMA_HOST_DEVICE inline AntialiasTerms antialias_terms(const SplatGeometry& g, double variance) {
+  AntialiasTerms t;
+  const double z = g.mw[2];
+  const double u = g.mu[2] / z, v = g.mv[2] / z;
+  for (int c = 0; c < 2; ++c) {
+    t.ju[c] = (g.mu[c] - u * g.mw[c]) / z;
+    t.jv[c] = (g.mv[c] - v * g.mw[c]) / z;
+  }
+  t.det = t.ju[0] * t.jv[1] - t.ju[1] * t.jv[0];
+  t.a = t.ju[0] * t.ju[0] + t.ju[1] * t.ju[1] + variance;
+  t.b = t.ju[0] * t.jv[0] + t.ju[1] * t.jv[1];
+  t.c = t.jv[0] * t.jv[0] + t.jv[1] * t.jv[1] + variance;
+  t.factor = std::fabs(t.det) / std::sqrt(t.a * t.c - t.b * t.b);
+  return t;
+}
+
+// The opacity a splat is drawn with.
+DAMA_HOST_DEVICE inline double drawn_opacity(const SplatGeometry& g, double opacity,
+                                             const CameraParams& cam) {
+  if (!(cam.antialias_variance > 0)) return opacity;
+  return opacity * antialias_terms(g, cam.antialias_variance).factor;
+}
+
+// VJP of the factor: adds ∂factor · (∂/∂M_u, ∂/∂M_v, ∂/∂M_w) to dmu, dmv, dmw.
+DAMA_HOST_DEVICE inline void antialias_factor_vjp(const SplatGeometry& g, const AntialiasTerms& t,
+                                                  double dfactor, double* dmu, double* dmv,
+                                                  double* dmw) {
+  const double q = t.a * t.c - t.b * t.b;
+  // factor = |det| q^(−1/2): ∂/∂det = sgn(det) q^(−1/2) (0 at det = 0), ∂/∂q = −factor / (2q).
+  const double sgn = t.det > 0 ? 1.0 : (t.det < 0 ? -1.0 : 0.0);
+  const double d_det = dfactor * sgn / std::sqrt(q);
+  const double d_q = -dfactor * t.factor / (2 * q);
+  // q = a c − b²: ∂a = c ∂q, ∂c = a ∂q, ∂b = −2b ∂q; a = |ju|² + σ², b = ju·jv, c = |jv|² + σ².
+  const double da = t.c * d_q, db = -2 * t.b * d_q, dc = t.a * d_q;
+  double dju[2], djv[2];
+  dju[0] = d_det * t.jv[1] + 2 * da * t.ju[0] + db * t.jv[0];
+  dju[1] = -d_det * t.jv[0] + 2 * da * t.ju[1] + db * t.jv[1];
+  djv[0] = -d_det * t.ju[1] + 2 * dc * t.jv[0] + db * t.ju[0];
+  djv[1] = d_det * t.ju[0] + 2 * dc * t.jv[1] + db * t.ju[1];
+  // ju[c] = M_u[c] / z − M_u[2] M_w[c] / z², z = M_w[2] (likewise jv with M_v).
+  const double z = g.mw[2];
+  const double* rows[2] = {g.mu, g.mv};
+  const double* grads[2] = {dju, djv};
+  double* outs[2] = {dmu, dmv};
+  for (int r = 0; r < 2; ++r) {
+    const double* m = rows[r];
+    const double* dj = grads[r];
+    for (int c = 0; c < 2; ++c) {
+      outs[r][c] += dj[c] / z;
+      outs[r][2] -= dj[c] * g.mw[c] / (z * z);
+      dmw[c] -= dj[c] * m[2] / (z * z);
+      dmw[2] += dj[c] * (-m[c] / (z * z) + 2 * m[2] * g.mw[c] / (z * z * z));
+    }
+  }
+}
+
 // Inclusive range of pixel indices whose centres (index + 0.5) lie within centre ± half, clipped
 // to [0, size − 1]. Returns false when empty.
 DAMA_HOST_DEVICE inline bool pixel_range(double centre, double half, int size, int32_t* lo,
@@ -202,11 +272,13 @@ struct SplatGrads {
   double mean[3];
   double quat[4];
   double scale[2];
+  double opacity;
 };
 
-// VJP of the projection: slot sums → ∂means, ∂quats, ∂scales. `centre_used` is the (rounded)
-// centre the per-pixel code used for its local coordinates.
-DAMA_HOST_DEVICE inline void splat_vjp(const SplatGeometry& g, const double* scale,
+// VJP of the projection and of drawn_opacity(): slot sums → ∂means, ∂quats, ∂scales,
+// ∂opacities. `centre_used` is the (rounded) centre the per-pixel code used for its local
+// coordinates; `opacity` the splat's opacity before drawn_opacity().
+DAMA_HOST_DEVICE inline void splat_vjp(const SplatGeometry& g, const double* scale, double opacity,
                                        const double* centre_used, const double* slot,
                                        const CameraParams& cam, SplatGrads* out) {
   const double t[3] = {kCutoffSq, kCutoffSq, -1.0};
@@ -219,6 +291,12 @@ DAMA_HOST_DEVICE inline void splat_vjp(const SplatGeometry& g, const double* sca
     dmw[k] = centre_used[0] * slot[Slot::kHu + k] + centre_used[1] * slot[Slot::kHv + k] +
              slot[Slot::kMw + k] + gcx * (t[k] * g.mu[k] / g.d - 2 * g.cx * tw_d) +
              gcy * (t[k] * g.mv[k] / g.d - 2 * g.cy * tw_d);
+  }
+  out->opacity = slot[Slot::kOpacity];
+  if (cam.antialias_variance > 0) {
+    const AntialiasTerms aa = antialias_terms(g, cam.antialias_variance);
+    out->opacity = slot[Slot::kOpacity] * aa.factor;
+    antialias_factor_vjp(g, aa, slot[Slot::kOpacity] * opacity, dmu, dmv, dmw);
   }
   // M = K X with X = [a_u | a_v | p_c]: ∂X[:, c] = Kᵀ (∂M_u[c], ∂M_v[c], ∂M_w[c]).
   const double* K = cam.K;

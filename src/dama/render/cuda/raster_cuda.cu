@@ -77,7 +77,7 @@ __global__ void project_kernel(cpu::SplatInputs<S> in, CameraParams cam,
   ProjectedSplat<S> p;
   int64_t touched = 0;
   if (cpu::splat_geometry(mean, quat, scale, cam, &g) &&
-      cpu::project_splat(g, static_cast<double>(in.opacities[i]), cam, &p)) {
+      cpu::project_splat(g, cpu::drawn_opacity(g, in.opacities[i], cam), cam, &p)) {
     int tx0, ty0, tx1, ty1;
     tile_rect(p.rect, &tx0, &ty0, &tx1, &ty1);
     touched = (tx1 - tx0 + 1) * (ty1 - ty0 + 1);
@@ -283,11 +283,11 @@ __global__ void splat_backward_kernel(cpu::SplatInputs<S> in, CameraParams cam,
   const double centre[2] = {static_cast<double>(projected[i].centre[0]),
                             static_cast<double>(projected[i].centre[1])};
   cpu::SplatGrads out;
-  cpu::splat_vjp(geo, scale, centre, sum, cam, &out);
+  cpu::splat_vjp(geo, scale, in.opacities[i], centre, sum, cam, &out);
   for (int j = 0; j < 3; ++j) grads.means[3 * i + j] = static_cast<S>(out.mean[j]);
   for (int j = 0; j < 4; ++j) grads.quats[4 * i + j] = static_cast<S>(out.quat[j]);
   for (int j = 0; j < 2; ++j) grads.scales[2 * i + j] = static_cast<S>(out.scale[j]);
-  grads.opacities[i] = static_cast<S>(sum[Slot::kOpacity]);
+  grads.opacities[i] = static_cast<S>(out.opacity);
   for (int j = 0; j < C; ++j) grads.features[i * C + j] = static_cast<S>(sum[Slot::kFeatures + j]);
 }
 
