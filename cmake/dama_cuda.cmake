@@ -1,4 +1,5 @@
-# The CUDA rasterizer kernels (src/dama/render/cuda/, docs/rasterizer.md): built whenever nvcc is
+# The CUDA kernels (the rasterizer's, src/dama/render/cuda/, docs/rasterizer.md; the anchor map's,
+# src/dama/model/cuda/): built whenever nvcc is
 # found (DAMA_CUDA=AUTO) or required (ON), for sm_90 SASS plus compute_90 PTX unless
 # CMAKE_CUDA_ARCHITECTURES says otherwise. Compiling needs no GPU; the kernel check
 # (test_cuda_kernels) and the benchmark (bench_cuda_rasterizer) need no libtorch either: they
@@ -39,11 +40,18 @@ if(DAMA_HAVE_CUDA)
   target_compile_options(dama_raster_cuda PRIVATE --fmad=false)
   set_target_properties(dama_raster_cuda PROPERTIES CUDA_RUNTIME_LIBRARY Static
                                                     POSITION_INDEPENDENT_CODE ON)
+  # The anchored-to-world map (src/dama/model/cuda/): one thread per Gaussian.
+  add_library(dama_anchor_cuda STATIC ${PROJECT_SOURCE_DIR}/src/dama/model/cuda/anchor_cuda.cu)
+  target_include_directories(dama_anchor_cuda PUBLIC ${PROJECT_SOURCE_DIR}/src)
+  target_compile_options(dama_anchor_cuda PRIVATE --fmad=false)
+  set_target_properties(dama_anchor_cuda PROPERTIES CUDA_RUNTIME_LIBRARY Static
+                                                    POSITION_INDEPENDENT_CODE ON)
 
   if(DAMA_BUILD_TESTS OR DAMA_KERNELS_ONLY)
     add_executable(test_cuda_kernels ${PROJECT_SOURCE_DIR}/tests/cuda/test_cuda_kernels.cpp)
     target_include_directories(test_cuda_kernels PRIVATE ${PROJECT_SOURCE_DIR}/tests)
-    target_link_libraries(test_cuda_kernels PRIVATE dama_raster_cuda dama_raster_cpu_standalone)
+    target_link_libraries(test_cuda_kernels PRIVATE dama_raster_cuda dama_anchor_cuda
+                                                    dama_raster_cpu_standalone)
     add_executable(bench_cuda_rasterizer ${PROJECT_SOURCE_DIR}/bench/cuda/bench_cuda_rasterizer.cpp)
     target_include_directories(bench_cuda_rasterizer PRIVATE ${PROJECT_SOURCE_DIR}/tests)
     target_link_libraries(bench_cuda_rasterizer PRIVATE dama_raster_cuda dama_raster_cpu_standalone)

@@ -7,6 +7,7 @@
 #include "dama/core/error.h"
 #include "dama/geometry/trimesh.h"
 #include "dama/model/anchored.h"
+#include "dama/model/fused_anchor.h"
 #include "dama/model/min_offset.h"
 #include "support/test_support.h"
 
@@ -253,4 +254,74 @@ TEST(Anchored, GradientsMatchFiniteDifferences) {
           << model::to_string(p);
     }
   }
+}
+
+namespace {
+
+// A surface with one folded face (its corners' normals lean under it), so that the tilted
+// normals are exercised too.
+AnchorSurface folded_surface(at::ScalarType dtype) {
+  const auto mesh = bumpy_sphere(2, 0.15, dtype);
+  auto s = surface_of(mesh, true);
+  const auto corners = s.faces[0];
+  const auto t = s.vertices[corners[1]] - s.vertices[corners[0]];
+  const auto down = -0.3 * mesh.face_normals()[0] * t.norm();
+  s.vertex_normals = s.vertex_normals.clone();
+  for (int k = 0; k < 3; ++k) {
+    const auto v = (k == 1 ? -t : t) + down;
+    s.vertex_normals[corners[k]] = v / v.norm();
+  }
+  return s;
+}
+
+}  // namespace
+
+// The fused kernels (model/fused_anchor.h) against the same maps in libtorch ops and autograd.
+TEST(Anchored, FusedKernelsMatchTheLibtorchMapsAndTheirGradients) {
+  for (auto dtype : {at::kFloat, at::kDouble}) {
+    const auto s = folded_surface(dtype);
+    for (MeanParam p : {MeanParam::kPositive, MeanParam::kSigned}) {
+      SCOPED_TRACE(model::to_string(p) + (dtype == at::kFloat ? ", float32" : ", float64"));
+      auto g = model::convert_mean_param(random_gaussians(s, 500, 6), s, p);
+      g.face_id.slice(0, 0, 60).fill_(0);  // on the folded face
+      g.offset_base = 0.01 * torch::rand({500}, s.vertices.options());
+      g.rot_rel[7].zero_();  // a zero quaternion: clamped length
+      ASSERT_TRUE(model::fusable(g, s));
+      std::vector<at::Tensor*> params = {&g.bary_logits, &g.offset_raw, &g.rot_rel};
+      for (auto* t : params) t->requires_grad_(true);
+      const auto wm = torch::randn({500, 3}, s.vertices.options()),
+                 wq = torch::randn({500, 4}, s.vertices.options()),
+                 wp = torch::randn({500, 3}, s.vertices.options());
+      auto run = [&](bool fused) {
+        const auto w = fused ? model::to_world(g, s) : model::to_world_ops(g, s);
+        const auto points = fused ? model::surface_points(g, s) : model::surface_points_ops(g, s);
+        const auto loss = (w.means * wm).sum() + (w.quats * wq).sum() + (points * wp).sum();
+        const auto grads = torch::autograd::grad({loss}, {g.bary_logits, g.offset_raw, g.rot_rel});
+        return std::vector<at::Tensor>{w.means.detach(), w.quats.detach(), points.detach(),
+                                       grads[0],         grads[1],         grads[2]};
+      };
+      const auto fused = run(true), ops = run(false);
+      const double tol = dtype == at::kFloat ? 2e-5 : 1e-10;
+      const char* names[] = {"means", "quats", "surface points", "d bary", "d offset", "d rot"};
+      for (size_t i = 0; i < fused.size(); ++i) {
+        const double scale = ops[i].abs().max().item<double>();
+        EXPECT_GT(scale, 0) << names[i];
+        EXPECT_LE((fused[i] - ops[i]).abs().max().item<double>(), tol * std::max(1.0, scale))
+            << names[i];
+      }
+    }
+  }
+}
+
+TEST(Anchored, SurfacesThatNeedGradientsTakeTheLibtorchMaps) {
+  auto s = surface_of(bumpy_sphere(1, 0.1), true);
+  const auto g = random_gaussians(s, 50, 2);
+  EXPECT_TRUE(model::fusable(g, s));
+  EXPECT_FALSE(model::fusable(model::convert_mean_param(g, s, MeanParam::kFree), s));
+  s.vertices = s.vertices.clone().requires_grad_(true);
+  EXPECT_FALSE(model::fusable(g, s));
+  const auto w = model::to_world(g, s);
+  w.means.sum().backward();
+  EXPECT_GT(s.vertices.grad().abs().sum().item<double>(), 0);
+  EXPECT_DAMA_ERROR(model::fused_anchor(g, s, true), "fused_anchor");
 }

@@ -1,4 +1,5 @@
-// The CUDA rasterizer kernels against the CPU kernels on the rasterizer's test scenes: forward
+// The CUDA rasterizer kernels against the CPU kernels on the rasterizer's test scenes (and the
+// anchored-to-world kernels against their CPU loop on random problems): forward
 // features, alpha, depth and normals within 1e-5, every gradient within 1e-4, both relative to
 // the largest magnitude of the CPU array, and every element within 1e-3 of itself plus 1e-6 of
 // that magnitude; equal visible splats, (tile, splat) pairs and last contributors. The outputs
@@ -15,6 +16,7 @@
 #include <string>
 #include <vector>
 
+#include "cuda/anchor_runs.h"
 #include "cuda/kernel_runs.h"
 
 namespace {
@@ -154,6 +156,34 @@ bool check_case(const Case& c, const Run& got, const Run& ref, std::string& json
   return ok;
 }
 
+// The anchored-to-world kernels: CUDA against the CPU loop on one random problem.
+bool check_anchor_case(const std::string& name, const AnchorProblem& p, std::string& json) {
+  const AnchorRun got = run_anchor_cuda(p), ref = run_anchor_cpu(p);
+  const std::vector<Check> checks = {
+      {"means", &got.means, &ref.means, kForwardTolerance},
+      {"quats", &got.quats, &ref.quats, kForwardTolerance},
+      {"d_bary_logits", &got.d_bary_logits, &ref.d_bary_logits, kGradientTolerance},
+      {"d_offset_raw", &got.d_offset_raw, &ref.d_offset_raw, kGradientTolerance},
+      {"d_rot_rel", &got.d_rot_rel, &ref.d_rot_rel, kGradientTolerance},
+  };
+  bool ok = true;
+  std::printf("%s\n", name.c_str());
+  json += "{\"name\": \"" + name + "\"";
+  for (const Check& k : checks) {
+    if (k.want->empty()) continue;
+    const double error = scale_error(*k.got, *k.want);
+    const int64_t off = elements_off(*k.got, *k.want);
+    const bool pass = error <= k.tolerance && off == 0;
+    ok = ok && pass;
+    std::printf("    %-14s %.3g (tolerance %.0e), %lld elements off %s\n", k.name.c_str(), error,
+                k.tolerance, static_cast<long long>(off), pass ? "ok" : "FAILED");
+    json += ", \"" + k.name + "\": {\"error\": " + number(error) +
+            ", \"elements_off\": " + std::to_string(off) + "}";
+  }
+  json += std::string(", \"passed\": ") + (ok ? "true" : "false") + "}";
+  return ok;
+}
+
 }  // namespace
 
 int main(int argc, char** argv) {
@@ -182,6 +212,24 @@ int main(int argc, char** argv) {
       all_ok = false;
     }
     ++index;
+  }
+  const struct {
+    const char* name;
+    bool lifted, positive;
+  } anchor_cases[] = {{"anchor map, positive offsets, 20k Gaussians", true, true},
+                      {"anchor map, signed offsets, 20k Gaussians", true, false},
+                      {"anchor map, surface points, 20k Gaussians", false, true}};
+  for (const auto& a : anchor_cases) {
+    json += ", ";
+    try {
+      all_ok =
+          check_anchor_case(a.name, random_anchor_problem(20000, a.lifted, a.positive, 31), json) &&
+          all_ok;
+    } catch (const std::exception& e) {
+      std::printf("%-40s FAILED: %s\n", a.name, e.what());
+      json += std::string("{\"name\": \"") + a.name + "\", \"passed\": false}";
+      all_ok = false;
+    }
   }
   json += std::string("], \"passed\": ") + (all_ok ? "true" : "false") + "}\n";
   if (!json_path.empty()) std::ofstream(json_path) << json;

@@ -8,6 +8,7 @@
 #include "dama/core/error.h"
 #include "dama/geometry/rotation.h"
 #include "dama/geometry/small_vectors.h"
+#include "dama/model/fused_anchor.h"
 
 namespace dama::model {
 
@@ -125,8 +126,12 @@ AnchoredGaussians select_gaussians(const AnchoredGaussians& g, const at::Tensor&
   });
 }
 
-at::Tensor surface_points(const AnchoredGaussians& g, const AnchorSurface& s) {
+at::Tensor surface_points_ops(const AnchoredGaussians& g, const AnchorSurface& s) {
   return weighted_corners(g, s, s.vertices);
+}
+
+at::Tensor surface_points(const AnchoredGaussians& g, const AnchorSurface& s) {
+  return fusable(g, s) ? fused_anchor(g, s, false)[0] : surface_points_ops(g, s);
 }
 
 at::Tensor interpolated_normals(const AnchoredGaussians& g, const AnchorSurface& s) {
@@ -142,22 +147,40 @@ at::Tensor interpolated_normals(const AnchoredGaussians& g, const AnchorSurface&
   return at::where(low, tilted, n);
 }
 
-at::Tensor means(const AnchoredGaussians& g, const AnchorSurface& s) {
+namespace {
+
+at::Tensor means_ops(const AnchoredGaussians& g, const AnchorSurface& s) {
   if (g.mean_param == MeanParam::kFree) {
     require(g.local_xyz.defined(), "AnchoredGaussians", "free parameterisation needs local_xyz");
     const auto q = s.face_quats.index_select(0, g.face_id);
     return s.face_centres.index_select(0, g.face_id) + geometry::quat_rotate(q, g.local_xyz);
   }
-  return surface_points(g, s) + offsets(g, s).unsqueeze(1) * interpolated_normals(g, s);
+  return surface_points_ops(g, s) + offsets(g, s).unsqueeze(1) * interpolated_normals(g, s);
 }
 
-at::Tensor rotations(const AnchoredGaussians& g, const AnchorSurface& s) {
+at::Tensor rotations_ops(const AnchoredGaussians& g, const AnchorSurface& s) {
   return geometry::quat_multiply(s.face_quats.index_select(0, g.face_id),
                                  geometry::quat_normalize(g.rot_rel));
 }
 
+}  // namespace
+
+at::Tensor means(const AnchoredGaussians& g, const AnchorSurface& s) {
+  return fusable(g, s) ? fused_anchor(g, s, true)[0] : means_ops(g, s);
+}
+
+at::Tensor rotations(const AnchoredGaussians& g, const AnchorSurface& s) {
+  return fusable(g, s) ? fused_anchor(g, s, true)[1] : rotations_ops(g, s);
+}
+
+GaussianGeometry to_world_ops(const AnchoredGaussians& g, const AnchorSurface& s) {
+  return {means_ops(g, s), rotations_ops(g, s), at::exp(g.log_scale), at::sigmoid(g.opacity_logit)};
+}
+
 GaussianGeometry to_world(const AnchoredGaussians& g, const AnchorSurface& s) {
-  return {means(g, s), rotations(g, s), at::exp(g.log_scale), at::sigmoid(g.opacity_logit)};
+  if (!fusable(g, s)) return to_world_ops(g, s);
+  const auto [m, q] = fused_anchor(g, s, true);
+  return {m, q, at::exp(g.log_scale), at::sigmoid(g.opacity_logit)};
 }
 
 at::Tensor& raise_face_maximum(at::Tensor& top, const at::Tensor& face_id,

@@ -74,6 +74,11 @@ constexpr float kMinNormalElevation = 0.2f;                                     
 at::Tensor means(const AnchoredGaussians& g, const AnchorSurface& surface);      // (N,3)
 at::Tensor rotations(const AnchoredGaussians& g, const AnchorSurface& surface);  // (N,4)
 GaussianGeometry to_world(const AnchoredGaussians& g, const AnchorSurface& surface);
+// surface_points, means, rotations and to_world run the fused kernels of model/fused_anchor.h
+// where they can (fusable()); these are the same maps in libtorch ops (autograd): their
+// reference, and the path for a surface that needs gradients (a body pose being optimised).
+at::Tensor surface_points_ops(const AnchoredGaussians& g, const AnchorSurface& s);
+GaussianGeometry to_world_ops(const AnchoredGaussians& g, const AnchorSurface& surface);
 
 // The body's own surfels: one per face, centred in the face's plane at its centroid, in the face
 // frame, scales = face_half_extents (F,2), opacity 0.999. Not optimised.
