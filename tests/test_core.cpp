@@ -12,6 +12,7 @@
 #include "dama/core/atomic_write.h"
 #include "dama/core/error.h"
 #include "dama/core/json.h"
+#include "dama/core/log.h"
 #include "dama/core/output_lock.h"
 #include "dama/core/paths.h"
 #include "dama/core/progress.h"
@@ -234,6 +235,44 @@ TEST(Progress, ObserverSeesEveryUpdateAndCanStopTheLoop) {
   EXPECT_EQ(seen[2], "loop 3/10 loss");
   ProgressBar("after", 2).update(1);  // no observer: nothing is called
   EXPECT_EQ(seen.size(), 3u);
+}
+
+TEST(Progress, ValuesAreReadOnlyWhereShownOrObserved) {
+  const LogLevel saved = log_level();
+  int reads = 0;
+  auto read = [&]() -> ProgressBar::Values {
+    ++reads;
+    return {{"loss", 1.0}};
+  };
+  set_log_level(LogLevel::kWarn);  // --quiet: nothing drawn
+  {
+    ProgressBar bar("quiet", 100);
+    for (long i = 0; i < 100; ++i) bar.update(i + 1, read);
+  }
+  EXPECT_EQ(reads, 1);  // the last iteration only
+  set_log_level(LogLevel::kInfo);
+  reads = 0;
+  {
+    // A line every hour at most: the values of the last iteration only.
+    ProgressBar bar("drawn", 100, 3600.0);
+    for (long i = 0; i < 100; ++i) bar.update(i + 1, read);
+  }
+  EXPECT_LE(reads, 2);
+  EXPECT_GE(reads, 1);
+  set_log_level(LogLevel::kWarn);
+  std::vector<double> seen;
+  set_progress_observer([&](const std::string&, long, long, const ProgressBar::Values& values) {
+    seen.push_back(values.empty() ? -1.0 : values[0].second);
+  });
+  reads = 0;
+  {
+    ProgressBar bar("observed", 20);
+    for (long i = 0; i < 20; ++i) bar.update(i + 1, read);
+  }
+  set_progress_observer({});
+  set_log_level(saved);
+  EXPECT_EQ(reads, 20);
+  EXPECT_EQ(seen, std::vector<double>(20, 1.0));
 }
 
 TEST(Paths, InsideTheirFolderOnly) {

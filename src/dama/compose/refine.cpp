@@ -133,7 +133,7 @@ void refine_on_device(model::AnchoredGaussians& g, const std::string& name,
     const at::Tensor loss = view_loss(v, background);
     loss.backward();
     opt.step(it);
-    bar.update(it + 1, {{"loss", loss.item<double>()}});
+    bar.update(it + 1, [&]() -> ProgressBar::Values { return {{"loss", loss.item<double>()}}; });
   }
   bar.finish();
   report.loss_after = all_views_loss();

@@ -74,12 +74,21 @@ void ProgressBar::update(long done, const Values& values) {
   if (progress_observer()) progress_observer()(stage_, done, total_, values_);
   if (!log_enabled(LogLevel::kInfo)) return;
   const auto now = Clock::now();
-  const double since_draw = std::chrono::duration<double>(now - last_draw_).count();
-  const double interval = tty_ ? 0.1 : line_interval_s_;
-  if (since_draw >= interval) {
+  if (draw_due(now)) {
     last_draw_ = now;
     draw(false);
   }
+}
+
+void ProgressBar::update(long done, const std::function<Values()>& read_values) {
+  const bool shown = progress_observer() || done >= total_ ||
+                     (log_enabled(LogLevel::kInfo) && draw_due(Clock::now()));
+  update(done, shown ? read_values() : Values{});
+}
+
+bool ProgressBar::draw_due(Clock::time_point now) const {
+  const double since_draw = std::chrono::duration<double>(now - last_draw_).count();
+  return since_draw >= (tty_ ? 0.1 : line_interval_s_);
 }
 
 void ProgressBar::finish() {

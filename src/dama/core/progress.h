@@ -21,6 +21,10 @@ class ProgressBar {
 
   // done: iterations completed so far (0..total); values: e.g. {{"loss", 0.12}}.
   void update(long done, const Values& values = {});
+  // The same, calling read_values only where the values are shown or observed: on a line that
+  // is drawn now, at the last iteration, or with a progress observer set. Loops on a GPU pass
+  // their losses this way, since each read waits for the device to finish the step.
+  void update(long done, const std::function<Values()>& read_values);
   // Prints the final line once (also called by the destructor).
   void finish();
 
@@ -31,6 +35,7 @@ class ProgressBar {
 
  private:
   using Clock = std::chrono::steady_clock;
+  bool draw_due(Clock::time_point now) const;
   void draw(bool final_line);
 
   std::string stage_;

@@ -49,7 +49,9 @@ avatar::LayeredAvatar fit_plain_2dgs(const StageContext& ctx, const Stage3Config
       opt.zero_grad();
       loss.backward();
       opt.step(it);
-      bar.update(it + 1, {{"loss", loss.item<double>()}, {"L_c", l_c.item<double>()}});
+      bar.update(it + 1, [&]() -> ProgressBar::Values {
+        return {{"loss", loss.item<double>()}, {"L_c", l_c.item<double>()}};
+      });
       if ((it + 1) % ctx.checkpoint_every == 0 && it + 1 < iterations)
         ctx.checkpoints->save("baseline_2dgs", it + 1, opt);
     }

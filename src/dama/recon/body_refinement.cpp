@@ -516,9 +516,11 @@ BodyRefinement refine_body(const std::vector<View>& views, const body::BodyModel
       opt.zero_grad();
       o.total.backward();
       opt.step(it);
-      bar.update(it + 1, {{"loss", o.total.item<double>()},
-                          {"outside px", o.silhouette_px.item<double>()},
-                          {"skin px", o.skin_px.item<double>()}});
+      bar.update(it + 1, [&]() -> ProgressBar::Values {
+        return {{"loss", o.total.item<double>()},
+                {"outside px", o.silhouette_px.item<double>()},
+                {"skin px", o.skin_px.item<double>()}};
+      });
       if (checkpoints && checkpoint_every > 0 && (it + 1) % checkpoint_every == 0 &&
           it + 1 < cfg.body_iterations)
         checkpoints->save("body", it + 1, opt);

@@ -77,8 +77,10 @@ LiftedLabels lift_labels(const StageContext& ctx, const Stage1Config& cfg,
       opt.zero_grad();
       loss.backward();
       opt.step(it);
-      out.final_loss = loss.item<double>();
-      bar.update(it + 1, {{"loss", out.final_loss}, {"L_c", l_c.item<double>()}});
+      bar.update(it + 1, [&]() -> ProgressBar::Values {
+        return {{"loss", loss.item<double>()}, {"L_c", l_c.item<double>()}};
+      });
+      if (it + 1 == cfg.iterations) out.final_loss = loss.item<double>();
       if ((it + 1) % ctx.checkpoint_every == 0 && it + 1 < cfg.iterations)
         ctx.checkpoints->save("stage1", it + 1, opt);
     }

@@ -215,9 +215,10 @@ void fit_layer_on_device(const StageContext& ctx, const Stage3Config& cfg, Layer
     opt.zero_grad();
     loss.backward();
     opt.step(it);
-    bar.update(
-        it + 1,
-        {{"loss", loss.item<double>()}, {"L_c", l_c.item<double>()}, {"L_m", l_m.item<double>()}});
+    bar.update(it + 1, [&]() -> ProgressBar::Values {
+      return {
+          {"loss", loss.item<double>()}, {"L_c", l_c.item<double>()}, {"L_m", l_m.item<double>()}};
+    });
     if ((it + 1) % ctx.checkpoint_every == 0 && it + 1 < cfg.iterations_per_layer)
       ctx.checkpoints->save(stage, it + 1, opt);
   }
@@ -335,7 +336,9 @@ std::optional<BodyDeltas> refine_jointly_on_device(const StageContext& ctx, cons
     opt.zero_grad();
     loss.backward();
     opt.step(it);
-    bar.update(it + 1, {{"loss", loss.item<double>()}, {"L_c", l_c.item<double>()}});
+    bar.update(it + 1, [&]() -> ProgressBar::Values {
+      return {{"loss", loss.item<double>()}, {"L_c", l_c.item<double>()}};
+    });
     if ((it + 1) % ctx.checkpoint_every == 0 && it + 1 < cfg.joint_iterations)
       ctx.checkpoints->save("stage3_joint", it + 1, opt);
   }
