@@ -120,8 +120,22 @@ TEST(TrainingData, OnlyAnAlphaChannelThatMatchesTheMasksIsUsed) {
     io::write_npz(dir / "body.npz", body);
     io::write_scene_json(d);
     const auto data = recon::load_training_data(io::read_dataset(dir.path()), 0);
-    EXPECT_EQ(data.train.front().alpha.defined(), !opaque);
+    const recon::View& v = data.train.front();
+    EXPECT_EQ(v.alpha.defined(), !opaque);
+    // The covered labels are made once, as covered_labels() makes them.
+    ASSERT_TRUE(v.covered.defined());
+    recon::View fresh = v;
+    fresh.covered = at::Tensor();
+    EXPECT_TRUE(at::equal(v.covered, recon::covered_labels(fresh)));
   }
+}
+
+TEST(TrainingData, LabelIndicatorsAreTheOneHotLabelsWithoutTheBackground) {
+  const auto labels = at::randint(0, kNumLabels, {5, 7}, at::kLong);
+  const auto indicators = recon::label_indicators(labels);
+  EXPECT_EQ(indicators.sizes(), (std::vector<int64_t>{5, 7, kNumLabels - 1}));
+  EXPECT_EQ(indicators.scalar_type(), at::kFloat);
+  EXPECT_TRUE(at::equal(indicators, at::one_hot(labels, kNumLabels).slice(2, 1).to(at::kFloat)));
 }
 
 TEST(TrainingData, PixelFootprintIsTheMedianDepthOverFocalLength) {

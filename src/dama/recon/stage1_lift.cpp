@@ -14,11 +14,6 @@ namespace {
 
 constexpr int kClasses = kNumLabels - 1;  // labels 1..6; background is "no Gaussian"
 
-// (H,W) int64 label ids → (H,W,6) one-hot over labels 1..6 (background all zeros).
-at::Tensor one_hot_labels(const at::Tensor& mask) {
-  return at::one_hot(mask, kNumLabels).slice(2, 1).to(at::kFloat);
-}
-
 // k nearest anchor-face centres of each face (itself excluded): (F,k) int64.
 at::Tensor face_neighbours(const at::Tensor& centres, int k) {
   const geometry::PointIndex index(centres);
@@ -68,7 +63,7 @@ LiftedLabels lift_labels(const StageContext& ctx, const Stage1Config& cfg,
                                         {at::softmax(seg.features, 1),
                                          body_labels.view({1, kClasses}).expand({nf, kClasses})}),
                             view.camera);
-      const auto l_c = (r.features - one_hot_labels(view.mask)).abs().mean();
+      const auto l_c = (r.features - label_indicators(view.mask)).abs().mean();
       const auto l_s = losses::scale_prior(seg.log_scale, ctx.loop.face_half_extents);
       const auto l_n = depth_normal_loss(r, view.camera);
       auto loss = cfg.lambda_color * l_c + cfg.lambda_scale * l_s + cfg.lambda_normal * l_n;

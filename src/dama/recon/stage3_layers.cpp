@@ -325,8 +325,7 @@ std::optional<BodyDeltas> refine_jointly_on_device(const StageContext& ctx, cons
     rs.background = at::cat({bg, at::zeros({kClasses}, bg.options())});
     const auto r = render::rasterize(make_splats(parts, features), view.camera, rs);
     const auto l_c = (r.features.slice(2, 0, 3) - on_background(view, bg)).abs().mean();
-    const auto target_labels =
-        at::one_hot(covered_labels(view), kNumLabels).slice(2, 1).to(at::kFloat) * coverage(view);
+    const auto target_labels = label_indicators(covered_labels(view)) * coverage(view);
     const auto l_m = (r.features.slice(2, 3) - target_labels).abs().mean();
     auto loss = cfg.lambda_color * l_c + cfg.lambda_mask * l_m;
     if (cfg.joint_scales) {

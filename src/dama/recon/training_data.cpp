@@ -6,6 +6,7 @@
 #include <cmath>
 
 #include "dama/core/error.h"
+#include "dama/core/labels.h"
 
 namespace dama::recon {
 
@@ -61,7 +62,7 @@ View resize_view(const View& view, int longest_side) {
 
 View to_device(const View& view, at::Device device) {
   const auto on = [&](const at::Tensor& t) { return t.defined() ? t.to(device) : t; };
-  return {view.camera, on(view.rgb), on(view.mask), on(view.alpha)};
+  return {view.camera, on(view.rgb), on(view.mask), on(view.alpha), on(view.covered)};
 }
 
 TrainingData load_training_data(const io::Dataset& dataset, int resolution) {
@@ -80,6 +81,7 @@ TrainingData load_training_data(const io::Dataset& dataset, int resolution) {
     if (dv.split == "train") {
       require(v.mask.defined(), dataset.image_path(i).string(), "a training view needs a mask");
       radius += geometry::norm(v.camera.centre());
+      v.covered = covered_labels(v);
       data.train.push_back(std::move(v));
     } else {
       data.test.push_back(std::move(v));
@@ -111,6 +113,7 @@ at::Tensor coverage(const View& view) {
 }
 
 at::Tensor covered_labels(const View& view) {
+  if (view.covered.defined()) return view.covered;
   if (!view.alpha.defined()) return view.mask;
   constexpr double kCovered = 0.5 / 255;  // below half an 8-bit step: uncovered
   auto labels = view.mask;
@@ -123,6 +126,10 @@ at::Tensor covered_labels(const View& view) {
     labels = at::where((labels == 0) & partly_covered, neighbour, labels);
   }
   return labels;
+}
+
+at::Tensor label_indicators(const at::Tensor& labels) {
+  return (labels.unsqueeze(-1) == at::arange(1, kNumLabels, labels.options())).to(at::kFloat);
 }
 
 }  // namespace dama::recon

@@ -18,6 +18,8 @@ struct View {
   // (H,W,1) float32 coverage from the image's alpha channel (anti-aliased silhouettes, then
   // `rgb` is composited on white); undefined when the image has none.
   at::Tensor alpha;
+  // (H,W) int64 covered_labels() of a training view, made once when it is loaded.
+  at::Tensor covered;
 };
 
 struct TrainingData {
@@ -49,5 +51,9 @@ at::Tensor coverage(const View& view);
 // (H,W) int64: the mask, where background pixels that alpha partly covers take the label of a
 // foreground neighbour (within 2 pixels), so that soft silhouettes belong to a layer.
 at::Tensor covered_labels(const View& view);
+
+// (…) int64 label ids → (…, kNumLabels − 1) float32 indicators of labels 1..6 (background: all
+// zeros). at::one_hot without its range check, which reads two scalars: a wait on a GPU.
+at::Tensor label_indicators(const at::Tensor& labels);
 
 }  // namespace dama::recon
