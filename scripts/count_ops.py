@@ -8,7 +8,9 @@ not help a loop that is launch-bound.
 The reconstruction runs on the CPU through the Python module (scripts/setup.sh installs it for
 /usr/bin/python3); the progress callback marks the end of every iteration, and the ops between
 two marks of a loop are that iteration's (the first iteration of each loop, which carries its
-set-up, is left out).
+set-up, is left out). Scalar reads (`.item()`: on a GPU each waits for the device to finish
+the queued work) are counted apart, with the number of values the loop reports to the progress
+callback, which reads them every iteration only because a callback observes them.
 
   /usr/bin/python3 scripts/count_ops.py DATA [--preset P] [--config JSON] [--json FILE]
 
@@ -53,7 +55,10 @@ def main():
     except json.JSONDecodeError as e:
         parser.error("--config is not JSON: %s" % e)
 
+    value_counts = {}
+
     def progress(stage, done, total, values):
+        value_counts[stage] = len(values)
         with torch.autograd.profiler.record_function("%s%s|%d" % (MARK, stage, done)):
             pass
 
@@ -66,8 +71,9 @@ def main():
                 print("count_ops: %s" % e, file=sys.stderr)
                 return 2
 
-    loops = collections.OrderedDict()  # stage → [iterations, Counter of op names]
+    loops = collections.OrderedDict()  # stage → [iterations, Counter of op names, scalar reads]
     pending = collections.Counter()
+    reads = 0
     last = {}
     for e in sorted(prof.function_events, key=lambda e: e.time_range.start):
         if e.name.startswith(MARK):
@@ -75,21 +81,28 @@ def main():
             done, before = int(done), last.get(stage, 0)
             last[stage] = done
             if before > 0 and done > before:
-                loop = loops.setdefault(stage, [0, collections.Counter()])
+                loop = loops.setdefault(stage, [0, collections.Counter(), 0])
                 loop[0] += done - before
                 loop[1].update(pending)
+                loop[2] += reads
             pending = collections.Counter()
+            reads = 0
+        elif e.name == "aten::_local_scalar_dense":
+            reads += 1
         elif not e.cpu_children and e.name not in NO_LAUNCH:
             pending[e.name] += 1
 
     report = {}
-    for stage, (iterations, ops) in loops.items():
+    for stage, (iterations, ops, scalar_reads) in loops.items():
         per_iteration = sum(ops.values()) / iterations
         top = [[name, round(n / iterations, 1)] for name, n in ops.most_common(10)]
-        report[stage] = {"iterations": iterations, "ops_per_iteration": per_iteration, "top": top}
-        print("%-32s %6d iterations %8.1f ops per iteration (%s)"
-              % (stage, iterations, per_iteration,
-                 ", ".join("%s %g" % (name, n) for name, n in top[:5])))
+        report[stage] = {"iterations": iterations, "ops_per_iteration": per_iteration, "top": top,
+                         "scalar_reads_per_iteration": scalar_reads / iterations,
+                         "progress_values": value_counts.get(stage, 0)}
+        print("%-32s %6d iterations %8.1f ops per iteration (%s); %g scalar reads (%d progress "
+              "values)" % (stage, iterations, per_iteration,
+                           ", ".join("%s %g" % (name, n) for name, n in top[:5]),
+                           scalar_reads / iterations, value_counts.get(stage, 0)))
     if args.json:
         with open(args.json + ".tmp", "w") as f:
             json.dump(report, f, indent=1)

@@ -1,5 +1,6 @@
 """scripts/count_ops.py: every optimisation loop of a short reconstruction, with its iterations
-(less the first, which carries the loop's set-up) and its libtorch operations per iteration."""
+(less the first, which carries the loop's set-up), its libtorch operations per iteration and
+its scalar reads."""
 import json
 import pathlib
 import subprocess
@@ -32,6 +33,10 @@ def test_counts_the_operations_of_every_loop(tmp_path):
         # A rasterization, its backward and an Adam step are far more than 100 operations.
         assert loop["ops_per_iteration"] > 100, name
         assert loop["top"][0][1] > 1, name
+        # The only scalars a step reads are the progress values, and those only because a
+        # callback observes them (on a GPU every other read would wait on the device).
+        assert loop["progress_values"] >= 1, name
+        assert loop["scalar_reads_per_iteration"] == loop["progress_values"], name
         assert name in printed
 
 
