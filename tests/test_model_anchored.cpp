@@ -9,6 +9,7 @@
 #include "dama/model/anchored.h"
 #include "dama/model/fused_anchor.h"
 #include "dama/model/min_offset.h"
+#include "dama/render/rasterize.h"
 #include "support/test_support.h"
 
 using namespace dama;
@@ -324,4 +325,33 @@ TEST(Anchored, SurfacesThatNeedGradientsTakeTheLibtorchMaps) {
   w.means.sum().backward();
   EXPECT_GT(s.vertices.grad().abs().sum().item<double>(), 0);
   EXPECT_DAMA_ERROR(model::fused_anchor(g, s, true), "fused_anchor");
+}
+
+TEST(Anchored, OnACudaDeviceTheFusedMapIsTheCpuMap) {
+  if (!render::cuda_kernels_built()) GTEST_SKIP() << "built without the CUDA kernels";
+  if (!torch::cuda::is_available()) GTEST_SKIP() << "no CUDA device visible to libtorch";
+  const at::Device gpu(at::kCUDA);
+  const auto s = folded_surface(at::kFloat);
+  const auto g = random_gaussians(s, 2000, 8);
+  auto run = [&](at::Device device) {
+    auto h = model::to_device(g, device);
+    for (auto* t : {&h.bary_logits, &h.offset_raw, &h.rot_rel}) t->requires_grad_(true);
+    const auto surface = model::to_device(s, device);
+    EXPECT_TRUE(model::fusable(h, surface));
+    const auto w = model::to_world(h, surface);
+    const auto points = model::surface_points(h, surface);
+    const auto wm = torch::linspace(-1, 1, 6000).view({2000, 3}).to(device);
+    ((w.means * wm).sum() + w.quats.sum() + (points * wm).sum()).backward();
+    return std::vector<at::Tensor>{w.means.cpu(),
+                                   w.quats.cpu(),
+                                   points.cpu(),
+                                   h.bary_logits.grad().cpu(),
+                                   h.offset_raw.grad().cpu(),
+                                   h.rot_rel.grad().cpu()};
+  };
+  const auto cpu = run(at::kCPU), cuda = run(gpu);
+  for (size_t i = 0; i < cpu.size(); ++i) {
+    const double scale = std::max(1.0, cpu[i].abs().max().item<double>());
+    EXPECT_LE((cuda[i] - cpu[i]).abs().max().item<double>(), 1e-5 * scale) << "output " << i;
+  }
 }
