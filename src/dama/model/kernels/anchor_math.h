@@ -114,8 +114,9 @@ DAMA_ANCHOR_HD inline void anchor_state(const AnchorInputs<S>& in, int64_t i, An
     const int64_t vid = in.faces[3 * face + k];
     for (int c = 0; c < 3; ++c) st->nv[k][c] = in.vertex_normals[3 * vid + c];
   }
-  for (int c = 0; c < 3; ++c)
+  for (int c = 0; c < 3; ++c) {
     st->n_raw[c] = st->b[0] * st->nv[0][c] + st->b[1] * st->nv[1][c] + st->b[2] * st->nv[2][c];
+  }
   st->n_len = clamped_length(st->n_raw, 3, &st->n_clamped);
   for (int c = 0; c < 3; ++c) st->n[c] = st->n_raw[c] / st->n_len;
 
@@ -151,8 +152,9 @@ DAMA_ANCHOR_HD inline void anchor_state(const AnchorInputs<S>& in, int64_t i, An
 DAMA_ANCHOR_HD inline void left_product_matrix(const double* a, double L[4][4]) {
   const double w = a[0], x = a[1], y = a[2], z = a[3];
   const double rows[4][4] = {{w, -x, -y, -z}, {x, w, -z, y}, {y, z, w, -x}, {z, -y, x, w}};
-  for (int r = 0; r < 4; ++r)
+  for (int r = 0; r < 4; ++r) {
     for (int c = 0; c < 4; ++c) L[r][c] = rows[r][c];
+  }
 }
 
 template <typename S>
@@ -204,23 +206,26 @@ DAMA_ANCHOR_HD inline void anchor_backward(const AnchorInputs<S>& in, int64_t i,
     }
     double dn_raw[3];
     unit_vjp(st.n, st.n_len, st.n_clamped, dn, 3, dn_raw);
-    for (int k = 0; k < 3; ++k)
+    for (int k = 0; k < 3; ++k) {
       db[k] += dn_raw[0] * st.nv[k][0] + dn_raw[1] * st.nv[k][1] + dn_raw[2] * st.nv[k][2];
+    }
 
     // quat = L(q_face) r̂: ∂r̂ = Lᵀ ∂quat.
     double L[4][4], dr_hat[4] = {0, 0, 0, 0}, dr[4];
     left_product_matrix(st.q_face, L);
     if (grads.d_quats) {
-      for (int c = 0; c < 4; ++c)
+      for (int c = 0; c < 4; ++c) {
         for (int r4 = 0; r4 < 4; ++r4) dr_hat[c] += L[r4][c] * double(grads.d_quats[4 * i + r4]);
+      }
     }
     unit_vjp(st.r_hat, st.r_len, st.r_clamped, dr_hat, 4, dr);
     for (int k = 0; k < 4; ++k) grads.rot_rel[4 * i + k] = static_cast<S>(dr[k]);
   }
   // Softmax: ∂l_k = b_k (∂b_k − Σ_j b_j ∂b_j).
   const double mean_db = st.b[0] * db[0] + st.b[1] * db[1] + st.b[2] * db[2];
-  for (int k = 0; k < 3; ++k)
+  for (int k = 0; k < 3; ++k) {
     grads.bary_logits[3 * i + k] = static_cast<S>(st.b[k] * (db[k] - mean_db));
+  }
 }
 
 }  // namespace dama::model::kernels
