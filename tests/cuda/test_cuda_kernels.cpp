@@ -116,6 +116,24 @@ struct Check {
   double tolerance;
 };
 
+// Prints and scores each array against its tolerance (arrays the case has not: skipped);
+// appends their JSON members to `json`.
+bool score(const std::vector<Check>& checks, std::string& json) {
+  bool ok = true;
+  for (const Check& k : checks) {
+    if (k.want->empty() && k.got->empty()) continue;
+    const double error = scale_error(*k.got, *k.want);
+    const int64_t off = elements_off(*k.got, *k.want);
+    const bool pass = error <= k.tolerance && off == 0;
+    ok = ok && pass;
+    std::printf("    %-14s %.3g (tolerance %.0e), %lld elements off %s\n", k.name.c_str(), error,
+                k.tolerance, static_cast<long long>(off), pass ? "ok" : "FAILED");
+    json += ", \"" + k.name + "\": {\"error\": " + number(error) +
+            ", \"elements_off\": " + std::to_string(off) + "}";
+  }
+  return ok;
+}
+
 // Prints and scores one case; appends its JSON object to `json`.
 bool check_case(const Case& c, const Run& got, const Run& ref, std::string& json) {
   const std::vector<Check> checks = {
@@ -142,16 +160,7 @@ bool check_case(const Case& c, const Run& got, const Run& ref, std::string& json
           std::to_string(ref.visible) + "], \"entries\": [" + std::to_string(got.entries) + ", " +
           std::to_string(ref.entries) + "], \"last_mismatches\": " + std::to_string(last_off) +
           ", \"median_mismatches\": " + std::to_string(median_off);
-  for (const Check& k : checks) {
-    const double error = scale_error(*k.got, *k.want);
-    const int64_t off = elements_off(*k.got, *k.want);
-    const bool pass = error <= k.tolerance && off == 0;
-    ok = ok && pass;
-    std::printf("    %-12s %.3g (tolerance %.0e), %lld elements off %s\n", k.name.c_str(), error,
-                k.tolerance, static_cast<long long>(off), pass ? "ok" : "FAILED");
-    json += ", \"" + k.name + "\": {\"error\": " + number(error) +
-            ", \"elements_off\": " + std::to_string(off) + "}";
-  }
+  ok = score(checks, json) && ok;
   json += std::string(", \"passed\": ") + (ok ? "true" : "false") + "}";
   return ok;
 }
@@ -166,20 +175,9 @@ bool check_anchor_case(const std::string& name, const AnchorProblem& p, std::str
       {"d_offset_raw", &got.d_offset_raw, &ref.d_offset_raw, kGradientTolerance},
       {"d_rot_rel", &got.d_rot_rel, &ref.d_rot_rel, kGradientTolerance},
   };
-  bool ok = true;
   std::printf("%s\n", name.c_str());
   json += "{\"name\": \"" + name + "\"";
-  for (const Check& k : checks) {
-    if (k.want->empty()) continue;
-    const double error = scale_error(*k.got, *k.want);
-    const int64_t off = elements_off(*k.got, *k.want);
-    const bool pass = error <= k.tolerance && off == 0;
-    ok = ok && pass;
-    std::printf("    %-14s %.3g (tolerance %.0e), %lld elements off %s\n", k.name.c_str(), error,
-                k.tolerance, static_cast<long long>(off), pass ? "ok" : "FAILED");
-    json += ", \"" + k.name + "\": {\"error\": " + number(error) +
-            ", \"elements_off\": " + std::to_string(off) + "}";
-  }
+  const bool ok = score(checks, json);
   json += std::string(", \"passed\": ") + (ok ? "true" : "false") + "}";
   return ok;
 }
