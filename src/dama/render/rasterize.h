@@ -45,7 +45,8 @@ struct RasterSettings {
 // (u,v) → pixel map at its centre (mip-splatting's 3D filter, for surfels): 1 for splats much
 // larger than a pixel, → 0 edge-on. means (N,3), quats (N,4), scales (N,2) → (N), in their
 // dtype; differentiable. variance: σ² in px² (docs/rasterizer.md: why not the low-pass filter's
-// own 1/8).
+// own 1/8). rasterize() does not call it: its kernels compute and differentiate the same factor
+// themselves (render/cpu/splat_math.h); this libtorch form is their reference.
 at::Tensor antialiasing_factor(const at::Tensor& means, const at::Tensor& quats,
                                const at::Tensor& scales, const geometry::Camera& camera,
                                double near_plane, double variance = kAntialiasVariance);
