@@ -5,6 +5,7 @@
 #include <torch/torch.h>
 
 #include <cmath>
+#include <set>
 
 #include "dama/avatar/avatar_render.h"
 #include "dama/core/labels.h"
@@ -13,6 +14,7 @@
 #include "dama/geometry/mesh_distance.h"
 #include "dama/geometry/primitives.h"
 #include "dama/recon/config.h"
+#include "dama/recon/stage_common.h"
 #include "dama/recon/stages.h"
 #include "dama/recon/visual_hull.h"
 #include "dama/render/mesh_renderer.h"
@@ -219,6 +221,29 @@ TEST(Stage3, WithSkinFromHullASkinStandingOffTheBodyIsReached) {
               on_body.skin_median_mm, from_hull.skin_median_mm);
   EXPECT_GE(on_body.skin_median_mm, 8.0);
   EXPECT_LE(from_hull.skin_median_mm, 3.0);
+}
+
+TEST(Stage3, LoopDrawsAreWhatEachIterationWouldDraw) {
+  const model::PosedRig rig = sphere_rig();
+  const recon::TrainingData data = render_scene(rig, garment_cap(), kBodyRadius);
+  recon::StageContext ctx;
+  ctx.data = &data;
+  ctx.posed = rig;
+  ctx.canonical = rig;
+  ctx.seed = 11;
+  recon::place_loops_on(ctx, at::kCPU);
+  const recon::LoopDraws draws = recon::draw_iterations(ctx, 300, 5, 40, 3);
+  ASSERT_EQ(draws.views.size(), 35u);
+  EXPECT_EQ(draws.values.sizes(), (std::vector<int64_t>{35, 3}));
+  std::set<const recon::View*> seen;
+  for (int it = 5; it < 40; ++it) {
+    Rng rng = recon::iteration_rng(ctx.seed, 300, it);
+    const recon::View& view = recon::draw_training_view(ctx, rng);
+    EXPECT_EQ(&draws.view(it), &view) << it;
+    EXPECT_TRUE(at::equal(draws.values_at(it), recon::random_vector(rng, 3))) << it;
+    seen.insert(&view);
+  }
+  EXPECT_GT(seen.size(), 1u);
 }
 
 TEST(VisualHull, NormalRaysLeaveTheHullAtTheGarment) {

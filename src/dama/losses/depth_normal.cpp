@@ -3,6 +3,7 @@
 #include <ATen/ATen.h>
 
 #include <string>
+#include <vector>
 
 #include "dama/core/error.h"
 
@@ -20,14 +21,6 @@ at::Tensor depth_plane(const at::Tensor& depth, const geometry::Camera& camera) 
   return depth.dim() == 3 ? depth.squeeze(2) : depth;
 }
 
-at::Tensor rotation_of(const geometry::Camera& camera, const at::TensorOptions& opts) {
-  std::vector<double> r(9);
-  for (int i = 0; i < 3; ++i) {
-    for (int j = 0; j < 3; ++j) r[3 * i + j] = camera.world_to_camera[4 * i + j];
-  }
-  return at::tensor(r, at::kDouble).view({3, 3}).to(opts.dtype()).to(opts.device());
-}
-
 }  // namespace
 
 at::Tensor depth_to_camera_points(const at::Tensor& depth, const geometry::Camera& camera) {
@@ -43,13 +36,16 @@ at::Tensor depth_to_camera_points(const at::Tensor& depth, const geometry::Camer
 
 at::Tensor depth_to_points(const at::Tensor& depth, const geometry::Camera& camera) {
   const at::Tensor pc = depth_to_camera_points(depth, camera);
-  const at::Tensor R = rotation_of(camera, pc.options());
-  const at::Tensor t =
-      at::tensor({camera.world_to_camera[3], camera.world_to_camera[7], camera.world_to_camera[11]},
-                 at::kDouble)
-          .to(pc.options().dtype())
-          .to(pc.device());
-  return at::matmul(pc - t, R);  // Rᵀ (p − t), row vectors
+  // Rᵀ (p − t) with R and t as scalars: a tensor made of them on the host would be a copy to
+  // the device, which waits for the device's queue, at every step.
+  const auto& m = camera.world_to_camera;
+  std::vector<at::Tensor> world;
+  for (int k = 0; k < 3; ++k) {
+    const double shift = m[k] * m[3] + m[4 + k] * m[7] + m[8 + k] * m[11];  // (Rᵀ t)_k
+    world.push_back(pc.select(2, 0) * m[k] + pc.select(2, 1) * m[4 + k] +
+                    pc.select(2, 2) * m[8 + k] - shift);
+  }
+  return at::stack(world, 2);
 }
 
 at::Tensor points_to_normals(const at::Tensor& points) {

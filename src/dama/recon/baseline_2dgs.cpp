@@ -32,11 +32,11 @@ avatar::LayeredAvatar fit_plain_2dgs(const StageContext& ctx, const Stage3Config
   if (!ctx.checkpoints->restore_finished("baseline_2dgs", named)) {
     StageOptimizer opt(groups, iterations);
     const int start = ctx.checkpoints->restore("baseline_2dgs", opt);
+    const LoopDraws draws = draw_iterations(ctx, 500, start, iterations, 3);
     ProgressBar bar("2DGS baseline", iterations);
     for (int it = start; it < iterations; ++it) {
-      Rng rng = iteration_rng(ctx.seed, 500, it);
-      const View& view = draw_training_view(ctx, rng);
-      const auto bg = random_vector(rng, 3, device);
+      const View& view = draws.view(it);
+      const auto bg = draws.values_at(it);
       const auto w = model::to_world(g, surface);
       render::RasterSettings rs;
       rs.background = bg;

@@ -53,11 +53,11 @@ LiftedLabels lift_labels(const StageContext& ctx, const Stage1Config& cfg,
     StageOptimizer opt(groups, cfg.iterations);
     const int start = ctx.checkpoints->restore("stage1", opt);
     const int smooth_from = static_cast<int>(cfg.label_smoothness_from * cfg.iterations);
+    const LoopDraws draws = draw_iterations(ctx, 1, start, cfg.iterations, kClasses);
     ProgressBar bar("stage 1: label lifting", cfg.iterations);
     for (int it = start; it < cfg.iterations; ++it) {
-      Rng rng = iteration_rng(ctx.seed, 1, it);
-      const View& view = draw_training_view(ctx, rng);
-      const auto body_labels = random_vector(rng, kClasses, device);
+      const View& view = draws.view(it);
+      const auto body_labels = draws.values_at(it);
       const auto r =
           render::rasterize(make_splats({model::to_world(seg, surface), body},
                                         {at::softmax(seg.features, 1),

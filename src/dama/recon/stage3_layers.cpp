@@ -185,11 +185,12 @@ void fit_layer_on_device(const StageContext& ctx, const Stage3Config& cfg, Layer
   const auto canonical_centres = ctx.loop.canonical.face_centres.index_select(0, g.face_id);
   StageOptimizer opt(groups, cfg.iterations_per_layer);
   const int start = ctx.checkpoints->restore(stage, opt);
+  const LoopDraws draws =
+      draw_iterations(ctx, 300 + layer.label, start, cfg.iterations_per_layer, 3);
   ProgressBar bar("stage 3: layer " + label_name(layer.label), cfg.iterations_per_layer);
   for (int it = start; it < cfg.iterations_per_layer; ++it) {
-    Rng rng = iteration_rng(ctx.seed, 300 + layer.label, it);
-    const View& view = draw_training_view(ctx, rng);
-    const auto bg = random_vector(rng, 3, device);
+    const View& view = draws.view(it);
+    const auto bg = draws.values_at(it);
     std::vector<model::GaussianGeometry> parts = {model::to_world(g, surface)};
     parts.insert(parts.end(), other_geometry.begin(), other_geometry.end());
     const auto own = at::cat({g.features, at::ones({g.size(), 1}, bg.options())}, 1);
@@ -307,11 +308,11 @@ std::optional<BodyDeltas> refine_jointly_on_device(const StageContext& ctx, cons
     const auto label = at::full({l->g.size()}, l->label - 1, at::dtype(at::kLong).device(device));
     onehots.push_back(at::one_hot(label, kClasses).to(at::kFloat));
   }
+  const LoopDraws draws = draw_iterations(ctx, 399, start, cfg.joint_iterations, 3);
   ProgressBar bar("stage 3: joint refinement", cfg.joint_iterations);
   for (int it = start; it < cfg.joint_iterations; ++it) {
-    Rng rng = iteration_rng(ctx.seed, 399, it);
-    const View& view = draw_training_view(ctx, rng);
-    const auto bg = random_vector(rng, 3, device);
+    const View& view = draws.view(it);
+    const auto bg = draws.values_at(it);
     std::vector<model::GaussianGeometry> parts;
     std::vector<at::Tensor> features;
     // The body is posed on the CPU (its rig is there), its surface moved here with its graph.

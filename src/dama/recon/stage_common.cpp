@@ -2,6 +2,7 @@
 
 #include <ATen/ATen.h>
 
+#include <algorithm>
 #include <vector>
 
 #include "dama/core/error.h"
@@ -67,6 +68,21 @@ void place_loops_on(StageContext& ctx, at::Device device) {
 const View& draw_training_view(const StageContext& ctx, Rng& rng) {
   require(!ctx.loop.train.empty(), "StageContext", "place_loops_on was not called");
   return ctx.loop.train[rng.integer(0, static_cast<std::int64_t>(ctx.loop.train.size()) - 1)];
+}
+
+LoopDraws draw_iterations(const StageContext& ctx, int stage, int start, int end, int n) {
+  LoopDraws d;
+  d.start = start;
+  const int count = std::max(0, end - start);
+  std::vector<float> values;
+  values.reserve(static_cast<std::size_t>(count) * n);
+  for (int it = start; it < end; ++it) {
+    Rng rng = iteration_rng(ctx.seed, stage, it);
+    d.views.push_back(&draw_training_view(ctx, rng));
+    for (int k = 0; k < n; ++k) values.push_back(static_cast<float>(rng.uniform()));
+  }
+  d.values = at::tensor(values).view({count, n}).to(ctx.loop.device);
+  return d;
 }
 
 }  // namespace dama::recon

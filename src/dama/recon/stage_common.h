@@ -45,4 +45,17 @@ at::Tensor random_vector(Rng& rng, int n, at::Device device = at::kCPU);
 // A training view drawn uniformly by `rng`, on ctx.loop.device.
 const View& draw_training_view(const StageContext& ctx, Rng& rng);
 
+// What iterations [start, end) of the loop `stage` draw from iteration_rng(ctx.seed, stage, it):
+// draw_training_view, then random_vector of n values (a background colour, label values). The
+// values of all the iterations come as one tensor on the loops' device, made with one copy: a
+// copy per step would wait for the device's queue at every step.
+struct LoopDraws {
+  int start = 0;
+  std::vector<const View*> views;  // one per iteration
+  at::Tensor values;               // (end − start, n) float32
+  const View& view(int it) const { return *views[it - start]; }
+  at::Tensor values_at(int it) const { return values[it - start]; }  // (n)
+};
+LoopDraws draw_iterations(const StageContext& ctx, int stage, int start, int end, int n);
+
 }  // namespace dama::recon
