@@ -295,3 +295,38 @@ TEST(BuiltinBody, DiskCacheRoundTripsAndRejectsMismatches) {
   EXPECT_FALSE(builtin_cache::load(dir / "broken.npz", 42, other));
   EXPECT_FALSE(builtin_cache::load(dir / "absent.npz", 42, other));
 }
+
+// Its sparse pose correctives and the incidence-matrix normals, against the same body with dense
+// correctives and normals accumulated face by face: positions, normals and the gradients of pose,
+// shape and translation (float64).
+TEST(BuiltinBody, SparseCorrectivesAndNormalsMatchDenseReferences) {
+  const BodyModel& sparse = body();
+  ASSERT_TRUE(sparse.data().posedirs.is_sparse());
+  LbsData data = sparse.data();
+  data.posedirs = data.posedirs.to_dense();
+  const BodyModel dense(data);
+  at::manual_seed(5);
+  const int64_t S = sparse.num_betas() + sparse.num_expression();
+  const at::Tensor probe = at::randn({2, sparse.num_vertices(), 3}, at::kDouble);
+  std::vector<at::Tensor> grads[2];
+  PosedBody posed[2];
+  for (int m = 0; m < 2; ++m) {
+    at::manual_seed(6);
+    const at::Tensor pose = (at::randn({2, 55, 3}, at::kDouble) * 0.3).requires_grad_(true);
+    const at::Tensor shape = at::randn({2, S}, at::kDouble).requires_grad_(true);
+    const at::Tensor transl = at::randn({2, 3}, at::kDouble).requires_grad_(true);
+    posed[m] = (m == 0 ? sparse : dense).forward(pose, shape, transl);
+    ((posed[m].vertices + posed[m].normals) * probe).sum().backward();
+    grads[m] = {pose.grad(), shape.grad(), transl.grad()};
+  }
+  EXPECT_TRUE(at::allclose(posed[0].vertices, posed[1].vertices, 1e-10, 1e-10));
+  for (int k = 0; k < 3; ++k) EXPECT_TRUE(at::allclose(grads[0][k], grads[1][k], 1e-8, 1e-8)) << k;
+  // Normals: Σ of the unnormalised face normals around each vertex, one face at a time.
+  const at::Tensor v = posed[0].vertices.detach(), f = sparse.faces();
+  const at::Tensor a = v.index_select(1, f.select(1, 0)), b = v.index_select(1, f.select(1, 1)),
+                   c = v.index_select(1, f.select(1, 2));
+  const at::Tensor n = at::cross(b - a, c - a, -1);
+  at::Tensor sum = at::zeros_like(v);
+  for (int k = 0; k < 3; ++k) sum.index_add_(1, f.select(1, k), n);
+  EXPECT_TRUE(at::allclose(posed[0].normals, sum / sum.norm(2, -1, true), 1e-10, 1e-10));
+}

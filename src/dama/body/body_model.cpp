@@ -27,16 +27,27 @@ at::Tensor fit_length(const at::Tensor& v, int64_t n, const char* what, at::Devi
   return flat.narrow(0, 0, n);
 }
 
-// Area-weighted unit vertex normals for a batch: vertices (B,V,3), faces (F,3).
-at::Tensor batched_vertex_normals(const at::Tensor& v, const at::Tensor& faces) {
+// Area-weighted unit vertex normals for a batch: vertices (B,V,3), faces (F,3), incidence (V,F)
+// ones where a vertex is a corner of a face.
+at::Tensor batched_vertex_normals(const at::Tensor& v, const at::Tensor& faces,
+                                  const SparseMatrix& incidence) {
+  const int64_t B = v.size(0), V = v.size(1), F = faces.size(0);
   const at::Tensor f = faces.to(v.device());
   const at::Tensor v0 = v.index_select(1, f.select(1, 0));
   const at::Tensor v1 = v.index_select(1, f.select(1, 1));
   const at::Tensor v2 = v.index_select(1, f.select(1, 2));
-  const at::Tensor n = at::cross(v1 - v0, v2 - v0, -1);
-  at::Tensor acc = at::zeros_like(v);
-  for (int64_t k = 0; k < 3; ++k) acc = acc.index_add(1, f.select(1, k), n);
-  return geometry::unit_vectors(acc, 1e-20);
+  const at::Tensor n = at::cross(v1 - v0, v2 - v0, -1).permute({1, 0, 2}).reshape({F, B * 3});
+  const at::Tensor sum = incidence.to(v.device(), v.scalar_type()).times(n);  // (V,3B)
+  return geometry::unit_vectors(sum.view({V, B, 3}).permute({1, 0, 2}), 1e-20);
+}
+
+// (V,F) ones where vertex v is a corner of face f.
+SparseMatrix face_incidence(const at::Tensor& faces, int64_t num_vertices) {
+  const int64_t F = faces.size(0);
+  const at::Tensor face_ids = at::arange(F, at::kLong).repeat({3});
+  const at::Tensor corners = faces.t().reshape({-1});
+  return SparseMatrix(at::sparse_coo_tensor(at::stack({corners, face_ids}),
+                                            at::ones({3 * F}, at::kFloat), {num_vertices, F}));
 }
 
 void require_shape(const at::Tensor& t, const std::vector<int64_t>& shape, const std::string& what,
@@ -88,6 +99,32 @@ at::Tensor subdivide_sparse_posedirs(const at::Tensor& posedirs, const geometry:
 
 }  // namespace
 
+BodyModel::JointLevels BodyModel::joint_levels(const std::vector<int64_t>& parents) {
+  const auto J = static_cast<int64_t>(parents.size());
+  std::vector<int64_t> depth(J, 0), row_in_level(J, 0);
+  std::vector<std::vector<int64_t>> joints, parent_rows;
+  for (int64_t i = 0; i < J; ++i) {
+    depth[i] = parents[i] < 0 ? 0 : depth[parents[i]] + 1;  // parents precede their children
+    if (depth[i] == static_cast<int64_t>(joints.size()))
+      joints.emplace_back(), parent_rows.emplace_back();
+    row_in_level[i] = static_cast<int64_t>(joints[depth[i]].size());
+    joints[depth[i]].push_back(i);
+    parent_rows[depth[i]].push_back(parents[i] < 0 ? 0 : row_in_level[parents[i]]);
+  }
+  JointLevels levels;
+  std::vector<int64_t> rows(J);
+  int64_t start = 0;
+  for (std::size_t k = 0; k < joints.size(); ++k) {
+    for (std::size_t r = 0; r < joints[k].size(); ++r) rows[joints[k][r]] = start + int64_t(r);
+    start += static_cast<int64_t>(joints[k].size());
+    levels.joints.push_back(at::tensor(joints[k], at::kLong));
+    levels.parent_rows.push_back(at::tensor(parent_rows[k], at::kLong));
+  }
+  levels.rows = at::tensor(rows, at::kLong);
+  levels.parents = at::tensor(std::vector<int64_t>(parents.begin() + 1, parents.end()), at::kLong);
+  return levels;
+}
+
 BodyModel::BodyModel(LbsData data, const std::string& source) : data_(std::move(data)) {
   auto& d = data_;
   const int64_t V = d.v_template.defined() ? d.v_template.size(0) : 0;
@@ -117,13 +154,15 @@ BodyModel::BodyModel(LbsData data, const std::string& source) : data_(std::move(
     require(i == 0 ? d.parents[i] == -1 : (d.parents[i] >= 0 && d.parents[i] < i), source,
             "joint parents must precede their children (kintree_table)");
   }
+  levels_ = joint_levels(d.parents);
+  face_incidence_ = face_incidence(d.faces, V);
   if (d.joint_names.empty()) d.joint_names = joint_names();
   for (at::Tensor* t : {&d.shapedirs, &d.joint_template, &d.joint_shapedirs, &d.weights}) {
     *t = t->to(at::kFloat).contiguous();
   }
   if (d.posedirs.defined() && d.posedirs.is_sparse()) {
     d.posedirs = d.posedirs.to(at::kFloat).coalesce();
-    posedirs_t_ = d.posedirs.t().coalesce();
+    posedirs_t_ = SparseMatrix(d.posedirs.t());
   } else if (d.posedirs.defined()) {
     d.posedirs = d.posedirs.to(at::kFloat).contiguous();
   }
@@ -223,10 +262,11 @@ BodyModel::Blended BodyModel::blend(const at::Tensor& full_pose, const at::Tenso
   if (d.posedirs.defined()) {
     const at::Tensor eye = at::eye(3, opts);
     const at::Tensor feature = (R.narrow(1, 1, J - 1) - eye).reshape({B, 9 * (J - 1)});
-    const at::Tensor offsets =
-        d.posedirs.is_sparse()
-            ? at::mm(posedirs_t_.to(opts.device(), opts.dtype()), feature.t()).t()  // (B,3V)
-            : at::matmul(feature, conv(d.posedirs));
+    const at::Tensor offsets = d.posedirs.is_sparse()
+                                   ? posedirs_t_.to(opts.device(), full_pose.scalar_type())
+                                         .times(feature.t())
+                                         .t()  // (B,3V)
+                                   : at::matmul(feature, conv(d.posedirs));
     v_posed = v_shaped + offsets.reshape({B, V, 3});
   }
   return {v_posed, joints, R};
@@ -248,16 +288,21 @@ PosedBody BodyModel::forward(const at::Tensor& full_pose, const at::Tensor& shap
   const at::Tensor& joints = blended.joints;
   const at::Tensor& R = blended.rotations;
 
-  // Kinematic chain: G_i = G_parent · [R_i | J_i − J_parent].
-  std::vector<at::Tensor> G(J);
-  G[0] = geometry::make_rigid(R.select(1, 0), joints.select(1, 0));
-  for (int64_t i = 1; i < J; ++i) {
-    const int64_t p = d.parents[i];
-    const at::Tensor local =
-        geometry::make_rigid(R.select(1, i), joints.select(1, i) - joints.select(1, p));
-    G[i] = at::matmul(G[p], local);
+  // Kinematic chain: G_i = G_parent · [R_i | J_i − J_parent], a level of the tree at a time.
+  const auto on_device = [&](const at::Tensor& ids) { return ids.to(opts.device()); };
+  const at::Tensor parent_ids = on_device(levels_.parents);
+  const at::Tensor rel = at::cat(
+      {joints.narrow(1, 0, 1), joints.narrow(1, 1, J - 1) - joints.index_select(1, parent_ids)}, 1);
+  const at::Tensor local = geometry::make_rigid(R, rel);  // (B,J,4,4)
+  std::vector<at::Tensor> level_G;
+  for (std::size_t k = 0; k < levels_.joints.size(); ++k) {
+    const at::Tensor here = local.index_select(1, on_device(levels_.joints[k]));
+    level_G.push_back(
+        k == 0
+            ? here
+            : at::matmul(level_G.back().index_select(1, on_device(levels_.parent_rows[k])), here));
   }
-  const at::Tensor Gs = at::stack(G, 1);  // (B,J,4,4)
+  const at::Tensor Gs = at::cat(level_G, 1).index_select(1, on_device(levels_.rows));  // (B,J,4,4)
   const at::Tensor Gr = Gs.narrow(2, 0, 3).narrow(3, 0, 3);
   const at::Tensor Gt = Gs.narrow(2, 0, 3).select(3, 3);
   // A_i = G_i · [I | −J_i].
@@ -265,13 +310,16 @@ PosedBody BodyModel::forward(const at::Tensor& full_pose, const at::Tensor& shap
 
   // v = Σ_j W_vj A_j [v_posed; 1] + transl.
   const at::Tensor M = at::cat({Gr.reshape({B, J, 9}), At}, -1);  // (B,J,12)
-  const at::Tensor T = at::matmul(conv(d.weights), M);            // (B,V,12)
+  // One (V,J)·(J,12B) product (a broadcast matmul would copy the weights B times).
+  const at::Tensor T = at::mm(conv(d.weights), M.permute({1, 0, 2}).reshape({J, B * 12}))
+                           .view({V, B, 12})
+                           .permute({1, 0, 2});  // (B,V,12)
   const at::Tensor Tr = T.narrow(2, 0, 9).view({B, V, 3, 3});
   const at::Tensor Tt = T.narrow(2, 9, 3);
   const at::Tensor t = transl.to(opts.device(), opts.dtype()).reshape({B, 1, 3});
   PosedBody out;
   out.vertices = at::matmul(Tr, v_posed.unsqueeze(-1)).squeeze(-1) + Tt + t;
-  out.normals = batched_vertex_normals(out.vertices, d.faces);
+  out.normals = batched_vertex_normals(out.vertices, d.faces, face_incidence_);
   out.joints = Gt + t;
   out.joint_transforms = geometry::make_rigid(Gr, Gt + t);
   out.skinning_transforms = geometry::make_rigid(Gr, At + t);
@@ -284,8 +332,13 @@ BodyModel BodyModel::to_device(at::Device device) const {
   for (at::Tensor* t :
        {&d.v_template, &d.faces, &d.shapedirs, &d.joint_template, &d.joint_shapedirs, &d.posedirs,
         &d.weights, &d.hand_components_left, &d.hand_components_right, &d.hand_mean_left,
-        &d.hand_mean_right, &d.face_parent, &m.posedirs_t_}) {
+        &d.hand_mean_right, &d.face_parent, &m.levels_.rows, &m.levels_.parents}) {
     if (t->defined()) *t = t->to(device);
+  }
+  m.posedirs_t_ = posedirs_t_.to(device, at::kFloat);
+  m.face_incidence_ = face_incidence_.to(device, at::kFloat);
+  for (auto* level : {&m.levels_.joints, &m.levels_.parent_rows}) {
+    for (at::Tensor& t : *level) t = t.to(device);
   }
   return m;
 }

@@ -9,6 +9,7 @@
 #include <vector>
 
 #include "dama/body/body_params.h"
+#include "dama/body/sparse_product.h"
 #include "dama/geometry/trimesh.h"
 
 namespace dama::body {
@@ -98,7 +99,18 @@ class BodyModel {
   Blended blend(const at::Tensor& full_pose, const at::Tensor& shape) const;
 
   LbsData data_;
-  at::Tensor posedirs_t_;  // (3V, 9(J−1)) coalesced transpose when posedirs is sparse
+  SparseMatrix posedirs_t_;      // (3V, 9(J−1)) the transpose, when posedirs is sparse
+  SparseMatrix face_incidence_;  // (V,F) ones where a vertex is a corner of a face
+  // The joint tree by depth, to pose the chain a level at a time (11 matrix products for
+  // SMPL-X's 55 joints).
+  struct JointLevels {
+    std::vector<at::Tensor> joints;       // level k: (n_k) int64, the joints k links from the root
+    std::vector<at::Tensor> parent_rows;  // level k ≥ 1: (n_k) int64, their parents' rows in k − 1
+    at::Tensor rows;     // (J) int64: each joint's row in the levels laid end to end
+    at::Tensor parents;  // (J − 1) int64: the parents of joints 1 … J − 1
+  };
+  static JointLevels joint_levels(const std::vector<int64_t>& parents);
+  JointLevels levels_;
 };
 
 }  // namespace dama::body

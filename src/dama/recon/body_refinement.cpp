@@ -14,6 +14,7 @@
 #include "dama/core/progress.h"
 #include "dama/geometry/knn.h"
 #include "dama/geometry/mesh_checks.h"
+#include "dama/geometry/trimesh.h"
 #include "dama/recon/stage_common.h"
 
 namespace dama::recon {
@@ -164,37 +165,37 @@ at::Tensor dilated(const at::Tensor& m, int radius) {
       .gt(0.5);
 }
 
-// Points that cover the body's surface about twice as densely as its vertices: the vertices,
-// each face's edge midpoints and its centroid (shared midpoints repeat; harmless). (V + 4F, 3).
-at::Tensor coverage_points(const at::Tensor& vertices, const at::Tensor& faces) {
-  const auto a = vertices.index_select(0, faces.select(1, 0));
-  const auto b = vertices.index_select(0, faces.select(1, 1));
-  const auto c = vertices.index_select(0, faces.select(1, 2));
-  return at::cat({vertices, 0.5 * (a + b), 0.5 * (b + c), 0.5 * (c + a), (a + b + c) / 3.0});
-}
-
-// Coverage point k as Σ weights · vertices[corners]: corners (V + 4F, 3) int64 and weights
-// (V + 4F, 3) float32, in coverage_points' order.
+// Points that cover the body's surface about twice as densely as its vertices: the vertices, the
+// edge midpoints and the face centroids, each Σ weights · vertices[corners]. For N = V + E + F
+// points: corners (N,3) int64 and weights (N,3) float32; edges (E,2) and faces (F,3) int64.
 struct CoverageTable {
-  at::Tensor corners, weights;
+  at::Tensor corners, weights, edges, faces;
 };
 
 CoverageTable coverage_table(std::int64_t num_vertices, const at::Tensor& faces) {
-  const auto f0 = faces.select(1, 0), f1 = faces.select(1, 1), f2 = faces.select(1, 2);
-  const auto vertex_ids = at::arange(num_vertices, at::kLong);
   CoverageTable t;
-  t.corners =
-      at::cat({at::stack({vertex_ids, vertex_ids, vertex_ids}, 1), at::stack({f0, f1, f1}, 1),
-               at::stack({f1, f2, f2}, 1), at::stack({f2, f0, f0}, 1), faces});
-  const std::int64_t nf = faces.size(0);
+  t.edges = geometry::edge_topology(faces).edges;
+  t.faces = faces;
+  const auto vertex_ids = at::arange(num_vertices, at::kLong);
+  const auto e0 = t.edges.select(1, 0), e1 = t.edges.select(1, 1);
+  t.corners = at::cat(
+      {at::stack({vertex_ids, vertex_ids, vertex_ids}, 1), at::stack({e0, e1, e1}, 1), faces});
   auto rows = [](float a, float b, float c, std::int64_t n) {
     return at::tensor(std::vector<float>{a, b, c}).view({1, 3}).expand({n, 3});
   };
-  t.weights =
-      at::cat({rows(1, 0, 0, num_vertices), rows(0.5f, 0.5f, 0, nf), rows(0.5f, 0.5f, 0, nf),
-               rows(0.5f, 0.5f, 0, nf), rows(1 / 3.f, 1 / 3.f, 1 / 3.f, nf)})
-          .contiguous();
+  t.weights = at::cat({rows(1, 0, 0, num_vertices), rows(0.5f, 0.5f, 0, t.edges.size(0)),
+                       rows(1 / 3.f, 1 / 3.f, 1 / 3.f, faces.size(0))})
+                  .contiguous();
   return t;
+}
+
+// All the coverage points of `vertices` (V,3), in the table's order: (V + E + F, 3).
+at::Tensor coverage_points(const CoverageTable& t, const at::Tensor& vertices) {
+  const auto corner = [&](const at::Tensor& ids, int k) {
+    return vertices.index_select(0, ids.select(1, k));
+  };
+  return at::cat({vertices, 0.5 * (corner(t.edges, 0) + corner(t.edges, 1)),
+                  (corner(t.faces, 0) + corner(t.faces, 1) + corner(t.faces, 2)) / 3.0});
 }
 
 // The coverage points `ids` (S) of `vertices` (V,3), differentiable: (S,3).
@@ -289,7 +290,8 @@ class BodyObjective {
         device_(device) {
     for (const MaskView& v : views) views_.push_back(to_device(v, device));
     const CoverageTable t = coverage_table(model.num_vertices(), model.faces());
-    coverage_ = {t.corners.to(device), t.weights.to(device)};
+    coverage_ = {t.corners.to(device), t.weights.to(device), t.edges.to(device),
+                 t.faces.to(device)};
   }
 
   std::size_t num_views() const { return views_.size(); }
@@ -368,7 +370,7 @@ class BodyObjective {
   // A search index over the coverage points of `vertices` projected into `view`.
   geometry::PlaneIndex projected_coverage(const MaskView& view, const at::Tensor& vertices) const {
     at::NoGradGuard no_grad;
-    return geometry::PlaneIndex(project(view, coverage_points(vertices.detach(), model_.faces())));
+    return geometry::PlaneIndex(project(view, coverage_points(coverage_, vertices.detach())));
   }
 
   // Distance (px of a 256-pixel side) from each of `pixels` (P,2) beyond the nearest projected
