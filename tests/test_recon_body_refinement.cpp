@@ -5,6 +5,7 @@
 #include <gtest/gtest.h>
 #include <torch/torch.h>
 
+#include <algorithm>
 #include <cmath>
 #include <iostream>
 #include <map>
@@ -107,6 +108,58 @@ TEST(DistanceToForeground, MatchesBruteForce) {
   }
   EXPECT_TRUE(
       std::isinf(recon::distance_to_foreground(at::zeros({4, 5}, at::kBool))[2][3].item<float>()));
+}
+
+// The field between and beyond its cell centres against a plain bilinear loop (with the L1
+// distance to the border added outside), in a non-square field with a scale and shift, and its
+// gradient against finite differences.
+TEST(DistanceField, IsBilinearInsideAndGrowsWithTheDistanceBeyondTheBorder) {
+  at::manual_seed(8);
+  const int64_t h = 7, w = 11;
+  const at::Tensor values = at::rand({h, w}) * 5;
+  const double scale = 2, shift = 0.5;
+  const recon::DistanceField field(values, scale, shift);
+  auto reference = [&](double x, double y) {
+    double cx = x * scale + shift, cy = y * scale + shift;
+    const double beyond =
+        std::abs(cx - std::clamp(cx, 0.0, w - 1.0)) + std::abs(cy - std::clamp(cy, 0.0, h - 1.0));
+    cx = std::clamp(cx, 0.0, w - 1.0);
+    cy = std::clamp(cy, 0.0, h - 1.0);
+    const auto x0 = std::min<int64_t>(static_cast<int64_t>(cx), w - 2);
+    const auto y0 = std::min<int64_t>(static_cast<int64_t>(cy), h - 2);
+    const double fx = cx - x0, fy = cy - y0;
+    auto v = [&](int64_t yy, int64_t xx) { return values[yy][xx].item<double>(); };
+    return (1 - fy) * ((1 - fx) * v(y0, x0) + fx * v(y0, x0 + 1)) +
+           fy * ((1 - fx) * v(y0 + 1, x0) + fx * v(y0 + 1, x0 + 1)) + beyond;
+  };
+  // Points inside, near the last centres, and beyond each side (none on a kink: at the border
+  // itself the gradient is one-sided).
+  const at::Tensor xy =
+      at::cat(
+          {at::rand({40, 2}) * at::tensor({5.0f, 3.0f}),
+           at::tensor({4.7f, 2.7f, -1.3f, 1.1f, 7.2f, 2.0f, 1.0f, -2.5f, 2.0f, 4.4f, -3.0f, 9.0f})
+               .view({-1, 2})})
+          .requires_grad_(true);
+  const at::Tensor d = field.at(xy);
+  for (int64_t i = 0; i < xy.size(0); ++i) {
+    EXPECT_NEAR(d[i].item<double>(), reference(xy[i][0].item<double>(), xy[i][1].item<double>()),
+                1e-4)
+        << i;
+  }
+  d.sum().backward();
+  const double eps = 1e-3;
+  for (int64_t i = 0; i < xy.size(0); ++i) {
+    for (int c = 0; c < 2; ++c) {
+      double at_plus[2] = {xy[i][0].item<double>(), xy[i][1].item<double>()};
+      double at_minus[2] = {at_plus[0], at_plus[1]};
+      at_plus[c] += eps;
+      at_minus[c] -= eps;
+      const double numeric =
+          (reference(at_plus[0], at_plus[1]) - reference(at_minus[0], at_minus[1])) / (2 * eps);
+      EXPECT_NEAR(xy.grad()[i][c].item<double>(), numeric, 2e-3) << i << " " << c;
+    }
+  }
+  EXPECT_THROW(recon::DistanceField(at::zeros({1, 5})), Error);
 }
 
 // An elbow bent further moves one of the 22 measured joints, its wrist: the mean is that joint's

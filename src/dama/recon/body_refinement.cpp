@@ -9,6 +9,7 @@
 #include <utility>
 
 #include "dama/body/skeleton.h"
+#include "dama/core/error.h"
 #include "dama/core/labels.h"
 #include "dama/core/log.h"
 #include "dama/core/progress.h"
@@ -97,23 +98,26 @@ struct MaskView {
   double fx = 0, fy = 0, cx = 0, cy = 0;
   int width = 0, height = 0;
   double unit = 1;            // pixels → pixels of a 256-pixel side
-  at::Tensor outside;         // (H,W) float32 distance to the foreground, px
+  DistanceField outside;      // (H,W) distance to the foreground, px
   at::Tensor skin_pixels;     // (S,2) float32 (x, y) pixel centres labelled skin, index coords
   at::Tensor garment_pixels;  // (G,2) float32 likewise, pixels labelled upper or lower
   double skin_tolerance = 0;  // px: a skin pixel this close to a coverage point is covered
   at::Tensor centre;          // (3) camera centre, world
   // Signed distance (px) to the subject's outline, from its coverage (alpha when the image has
-  // one) upsampled `edge_scale` times: (H·s, W·s) float32, > 0 outside.
-  at::Tensor edge_distance;
+  // one) upsampled `edge_scale` times: (H·s, W·s), > 0 outside.
+  DistanceField edge_distance;
   int edge_scale = 1;
   at::Tensor contour_ok;  // (H,W) bool: skin or background, no other label within 2 px
 };
 
 // The view's tensors on `device`.
 MaskView to_device(MaskView v, at::Device device) {
-  for (at::Tensor* t : {&v.rotation, &v.translation, &v.outside, &v.skin_pixels, &v.garment_pixels,
-                        &v.centre, &v.edge_distance, &v.contour_ok}) {
+  for (at::Tensor* t :
+       {&v.rotation, &v.translation, &v.skin_pixels, &v.garment_pixels, &v.centre, &v.contour_ok}) {
     if (t->defined()) *t = t->to(device);
+  }
+  for (DistanceField* f : {&v.outside, &v.edge_distance}) {
+    if (f->defined()) *f = f->to(device);
   }
   return v;
 }
@@ -127,34 +131,15 @@ at::Tensor project(const MaskView& v, const at::Tensor& points) {
   return at::stack({x, y}, 1);
 }
 
-// Bilinear value of `field` (H,W) at index coordinates xy (V,2), differentiable in xy; beyond the
-// field's border the distance to the border is added.
-at::Tensor distance_field_at(const at::Tensor& field, const at::Tensor& xy) {
-  const std::int64_t h = field.size(0), w = field.size(1);
-  const auto x = xy.select(1, 0), y = xy.select(1, 1);
-  const auto xc = x.clamp(0, w - 1), yc = y.clamp(0, h - 1);
-  const auto beyond = (x - xc).abs() + (y - yc).abs();
-  const auto x0 = xc.detach().floor().clamp_max(w - 2).to(at::kLong);
-  const auto y0 = yc.detach().floor().clamp_max(h - 2).to(at::kLong);
-  const auto fx = xc - x0.to(at::kFloat), fy = yc - y0.to(at::kFloat);
-  const auto flat = field.view({-1});
-  auto at_px = [&](const at::Tensor& yy, const at::Tensor& xx) {
-    return flat.index_select(0, yy * w + xx);
-  };
-  return (1 - fy) * ((1 - fx) * at_px(y0, x0) + fx * at_px(y0, x0 + 1)) +
-         fy * ((1 - fx) * at_px(y0 + 1, x0) + fx * at_px(y0 + 1, x0 + 1)) + beyond;
-}
-
 // Bilinear value of the containment distance at xy (V,2) in view `v`.
 at::Tensor outside_distance_at(const MaskView& v, const at::Tensor& xy) {
-  return distance_field_at(v.outside, xy);
+  return v.outside.at(xy);
 }
 
 // Signed distance (px of the view) to the outline at xy (V,2): the fine field, sampled at the
 // same points (a fine cell centre i lies at (i + 0.5) / s − 0.5 in view index coordinates).
 at::Tensor edge_distance_at(const MaskView& v, const at::Tensor& xy) {
-  const double s = v.edge_scale;
-  return distance_field_at(v.edge_distance, (xy + 0.5) * s - 0.5) / s;
+  return v.edge_distance.at(xy) / v.edge_scale;
 }
 
 // (H,W) bool: pixels within `radius` (Chebyshev) of a true pixel of `m` (H,W) bool.
@@ -247,7 +232,7 @@ std::vector<MaskView> mask_views(const std::vector<View>& views, const body::Bod
     m.height = view.camera.height;
     m.unit = kReferenceSide / std::max(m.width, m.height);
     // Zero up to half a pixel beyond the last foreground centre: the silhouette's own edge.
-    m.outside = (distance_to_foreground(fg) - 0.5).clamp_min(0);
+    m.outside = DistanceField((distance_to_foreground(fg) - 0.5).clamp_min(0));
     m.skin_pixels = pixel_centres(view.mask == kSkin, cfg.body_skin_pixels);
     // Not shoes (a sole and a toe box), jackets (a flared hem) or hair: they are not centred on
     // the body and pulled an exact fit off its truth.
@@ -259,7 +244,9 @@ std::vector<MaskView> mask_views(const std::vector<View>& views, const body::Bod
       m.edge_scale = std::max(1, kContourGridSide / std::max(m.width, m.height));
       const auto cov =
           view.alpha.defined() ? view.alpha.squeeze(2).to(at::kFloat) : fg.to(at::kFloat);
-      m.edge_distance = signed_distance_to_outline(cov.contiguous(), m.edge_scale);
+      const double s = m.edge_scale;
+      m.edge_distance = DistanceField(signed_distance_to_outline(cov.contiguous(), m.edge_scale), s,
+                                      0.5 * s - 0.5);
       const auto other = (view.mask != kBackground) & (view.mask != kSkin);
       m.contour_ok = dilated(view.mask == kSkin, 2) & ~dilated(other, 2);
     }
@@ -411,6 +398,34 @@ BodyRefinement kept_given(BodyRefinement r, const body::BodyParams& given) {
 }
 
 }  // namespace
+
+DistanceField::DistanceField(const at::Tensor& values, double scale, double shift) {
+  require(values.dim() == 2 && values.size(0) >= 2 && values.size(1) >= 2, "distance field",
+          "needs at least 2×2 cells");
+  const double w = static_cast<double>(values.size(1)), h = static_cast<double>(values.size(0));
+  grid_ = values.to(at::kFloat).contiguous().view({1, 1, values.size(0), values.size(1)});
+  // align_corners: −1 and 1 are the first and last cell centres.
+  to_normalised_ = at::tensor({2 * scale / (w - 1), 2 * scale / (h - 1)}, at::kFloat);
+  offset_ = at::tensor({2 * shift / (w - 1) - 1, 2 * shift / (h - 1) - 1}, at::kFloat);
+  half_extent_ = at::tensor({(w - 1) / 2, (h - 1) / 2}, at::kFloat);
+}
+
+DistanceField DistanceField::to(at::Device device) const {
+  DistanceField f = *this;
+  for (at::Tensor* t : {&f.grid_, &f.to_normalised_, &f.offset_, &f.half_extent_}) {
+    *t = t->to(device);
+  }
+  return f;
+}
+
+at::Tensor DistanceField::at(const at::Tensor& xy) const {
+  const auto g = xy * to_normalised_ + offset_;  // (N,2)
+  // Border padding samples at the clamped point, where the clamp's gradient is zero.
+  const auto inside = at::grid_sampler_2d(grid_, g.view({1, 1, -1, 2}), /*bilinear*/ 0,
+                                          /*border*/ 1, /*align_corners*/ true)
+                          .view({-1});
+  return inside + ((g - g.clamp(-1, 1)).abs() * half_extent_).sum(1);
+}
 
 at::Tensor offset_body_vertices(const body::BodyModel& model, const body::BodyParams& base,
                                 const BodyDeltas& d) {

@@ -76,6 +76,26 @@ struct BodyPrior {
 };
 at::Tensor body_prior(const BodyDeltas& d, const BodyPrior& weights);
 
+// A field of distances (H,W) float32 (H, W ≥ 2) sampled bilinearly between its cell centres,
+// differentiable in the sample points. A point (x, y) of index coordinates lies at
+// (x, y) · scale + shift in cell coordinates (cell centres at integers); beyond the border the
+// value at the nearest border point plus the distance to it (L1, cells). One grid_sampler call.
+class DistanceField {
+ public:
+  DistanceField() = default;
+  DistanceField(const at::Tensor& values, double scale = 1, double shift = 0);
+
+  bool defined() const { return grid_.defined(); }
+  DistanceField to(at::Device device) const;
+  // xy: (N,2) float32 → (N) float32, in cells.
+  at::Tensor at(const at::Tensor& xy) const;
+
+ private:
+  at::Tensor grid_;                    // (1,1,H,W)
+  at::Tensor to_normalised_, offset_;  // (2): grid_sampler's coordinates = xy · a + b
+  at::Tensor half_extent_;  // (2): cells per normalised unit, (W − 1)/2 and (H − 1)/2
+};
+
 // Euclidean distance (pixels) from every pixel centre to the nearest foreground pixel centre,
 // 0 on the foreground; +inf everywhere when there is none. foreground: (H,W) bool → (H,W) float32.
 at::Tensor distance_to_foreground(const at::Tensor& foreground);
