@@ -95,7 +95,8 @@ OffsetBody offset_body(const body::BodyModel& model, const ModelInputs& base, co
 struct MaskView {
   at::Tensor rotation;     // (3,3) world → camera
   at::Tensor translation;  // (3)
-  double fx = 0, fy = 0, cx = 0, cy = 0;
+  at::Tensor focal;        // (2) fx, fy
+  at::Tensor centre_px;    // (2) cx − ½, cy − ½: the principal point in index coordinates
   int width = 0, height = 0;
   double unit = 1;            // pixels → pixels of a 256-pixel side
   DistanceField outside;      // (H,W) distance to the foreground, px
@@ -112,8 +113,8 @@ struct MaskView {
 
 // The view's tensors on `device`.
 MaskView to_device(MaskView v, at::Device device) {
-  for (at::Tensor* t :
-       {&v.rotation, &v.translation, &v.skin_pixels, &v.garment_pixels, &v.centre, &v.contour_ok}) {
+  for (at::Tensor* t : {&v.rotation, &v.translation, &v.focal, &v.centre_px, &v.skin_pixels,
+                        &v.garment_pixels, &v.centre, &v.contour_ok}) {
     if (t->defined()) *t = t->to(device);
   }
   for (DistanceField* f : {&v.outside, &v.edge_distance}) {
@@ -125,10 +126,8 @@ MaskView to_device(MaskView v, at::Device device) {
 // Points (V,3) → index coordinates (V,2) of their projections (pixel centres at integers).
 at::Tensor project(const MaskView& v, const at::Tensor& points) {
   const auto pc = at::matmul(points, v.rotation.t()) + v.translation.view({1, 3});
-  const auto z = pc.select(1, 2).clamp_min(1e-3);
-  const auto x = pc.select(1, 0) / z * v.fx + (v.cx - 0.5);
-  const auto y = pc.select(1, 1) / z * v.fy + (v.cy - 0.5);
-  return at::stack({x, y}, 1);
+  const auto z = pc.narrow(1, 2, 1).clamp_min(1e-3);
+  return pc.narrow(1, 0, 2) / z * v.focal + v.centre_px;
 }
 
 // Bilinear value of the containment distance at xy (V,2) in view `v`.
@@ -224,10 +223,8 @@ std::vector<MaskView> mask_views(const std::vector<View>& views, const body::Bod
     const auto w2c = view.camera.world_to_camera_tensor();
     m.rotation = w2c.slice(0, 0, 3).slice(1, 0, 3).contiguous();
     m.translation = w2c.slice(0, 0, 3).select(1, 3).contiguous();
-    m.fx = view.camera.fx();
-    m.fy = view.camera.fy();
-    m.cx = view.camera.cx();
-    m.cy = view.camera.cy();
+    m.focal = at::tensor({view.camera.fx(), view.camera.fy()}, at::kFloat);
+    m.centre_px = at::tensor({view.camera.cx() - 0.5, view.camera.cy() - 0.5}, at::kFloat);
     m.width = view.camera.width;
     m.height = view.camera.height;
     m.unit = kReferenceSide / std::max(m.width, m.height);
