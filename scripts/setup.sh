@@ -15,9 +15,6 @@ packages=(
   libcpp-httplib-dev chromium
   python3-numpy
   python3-dev python3-torch pybind11-dev python3-pytest
-  # libtorch's matrix products go through libblas.so.3: OpenBLAS (its OpenMP build, sharing
-  # libtorch's threads) in place of the reference BLAS (docs/reconstruction.md: the body fit)
-  libopenblas0-openmp
 )
 # shellcheck disable=SC2206  # a space-separated list of package names
 packages+=(${DAMA_SETUP_EXTRA_PACKAGES:-})

@@ -331,7 +331,8 @@ class BodyObjective {
   // 3 px from the outline (occluded, or facing another part) are not counted.
   at::Tensor contour_px(const MaskView& view, const at::Tensor& v, const at::Tensor& normals,
                         const at::Tensor& xy) const {
-    at::Tensor selected;
+    const auto d = edge_distance_at(view, xy);
+    at::Tensor rim;  // (V) float32: 1 for the vertices counted
     {
       at::NoGradGuard no_grad;
       const auto ray = v.detach() - view.centre.view({1, 3});
@@ -342,13 +343,13 @@ class BodyObjective {
       const auto flat = (ij.select(1, 1).clamp(0, view.height - 1) * view.width +
                          ij.select(1, 0).clamp(0, view.width - 1));
       const auto ok = view.contour_ok.view({-1}).index_select(0, flat);
-      const auto near = edge_distance_at(view, xy.detach()).abs() < 3.0;
-      selected = ((cosine.abs() < kRimCosine) & inside & ok & near).nonzero().view({-1});
+      const auto near = d.detach().abs() < 3.0;
+      rim = ((cosine.abs() < kRimCosine) & inside & ok & near).to(at::kFloat);
     }
-    if (selected.numel() == 0) return at::zeros({}, at::device(device_));
-    const auto e = view.unit * edge_distance_at(view, xy.index_select(0, selected));
-    const auto e2 = e.pow(2);
-    return (e2 / (e2 + 1.0)).mean();
+    const auto e2 = (view.unit * d).pow(2);
+    // The mean over the rim (0 without one), weighted rather than selected: a selection would
+    // read its size off the device.
+    return (rim * (e2 / (e2 + 1.0))).sum() / rim.sum().clamp_min(1.0);
   }
 
   // A search index over the coverage points of `vertices` projected into `view`.
