@@ -298,7 +298,7 @@ TEST(BuiltinBody, DiskCacheRoundTripsAndRejectsMismatches) {
 
 // Its sparse pose correctives and the incidence-matrix normals, against the same body with dense
 // correctives and normals accumulated face by face: positions, normals and the gradients of pose,
-// shape and translation (float64).
+// shape and translation (float64); and its sparse skinning against the dense weights.
 TEST(BuiltinBody, SparseCorrectivesAndNormalsMatchDenseReferences) {
   const BodyModel& sparse = body();
   ASSERT_TRUE(sparse.data().posedirs.is_sparse());
@@ -329,4 +329,16 @@ TEST(BuiltinBody, SparseCorrectivesAndNormalsMatchDenseReferences) {
   at::Tensor sum = at::zeros_like(v);
   for (int k = 0; k < 3; ++k) sum.index_add_(1, f.select(1, k), n);
   EXPECT_TRUE(at::allclose(posed[0].normals, sum / sum.norm(2, -1, true), 1e-10, 1e-10));
+  // Skinning (sparse weights here) against Σ_j W_vj A_j [v_posed; 1] with the dense weights.
+  ASSERT_LT(sparse.skinning_weights().ne(0).sum().item<int64_t>(),
+            sparse.skinning_weights().numel() / 2);
+  const BodyParams p = with_joint(joint_index("left_elbow"), {0.2f, -0.9f, 0.3f});
+  const PosedBody one = sparse.pose(p);
+  const at::Tensor T =
+      at::einsum("vj,jrc->vrc", {sparse.skinning_weights(), one.skinning_transforms});
+  const at::Tensor rest = sparse.corrected_rest_vertices(p);
+  const at::Tensor skinned =
+      at::matmul(T.narrow(1, 0, 3).narrow(2, 0, 3), rest.unsqueeze(-1)).squeeze(-1) +
+      T.narrow(1, 0, 3).select(2, 3);
+  EXPECT_LT((one.vertices - skinned).abs().max().item<double>(), 1e-5);
 }

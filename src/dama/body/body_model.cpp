@@ -160,6 +160,9 @@ BodyModel::BodyModel(LbsData data, const std::string& source) : data_(std::move(
   for (at::Tensor* t : {&d.shapedirs, &d.joint_template, &d.joint_shapedirs, &d.weights}) {
     *t = t->to(at::kFloat).contiguous();
   }
+  if (V > 0 && d.weights.ne(0).sum().item<int64_t>() <= V * J / 2) {
+    sparse_weights_ = SparseMatrix(d.weights.to_sparse());
+  }
   if (d.posedirs.defined() && d.posedirs.is_sparse()) {
     d.posedirs = d.posedirs.to(at::kFloat).coalesce();
     posedirs_t_ = SparseMatrix(d.posedirs.t());
@@ -310,10 +313,15 @@ PosedBody BodyModel::forward(const at::Tensor& full_pose, const at::Tensor& shap
 
   // v = Σ_j W_vj A_j [v_posed; 1] + transl.
   const at::Tensor M = at::cat({Gr.reshape({B, J, 9}), At}, -1);  // (B,J,12)
-  // One (V,J)·(J,12B) product (a broadcast matmul would copy the weights B times).
-  const at::Tensor T = at::mm(conv(d.weights), M.permute({1, 0, 2}).reshape({J, B * 12}))
-                           .view({V, B, 12})
-                           .permute({1, 0, 2});  // (B,V,12)
+  // One (V,J)·(J,12B) product, sparse where most weights are zero (a broadcast matmul would
+  // copy the weights B times).
+  const at::Tensor flat_M = M.permute({1, 0, 2}).reshape({J, B * 12});
+  const at::Tensor T =
+      (sparse_weights_.defined()
+           ? sparse_weights_.to(opts.device(), full_pose.scalar_type()).times(flat_M)
+           : at::mm(conv(d.weights), flat_M))
+          .view({V, B, 12})
+          .permute({1, 0, 2});  // (B,V,12)
   const at::Tensor Tr = T.narrow(2, 0, 9).view({B, V, 3, 3});
   const at::Tensor Tt = T.narrow(2, 9, 3);
   const at::Tensor t = transl.to(opts.device(), opts.dtype()).reshape({B, 1, 3});
@@ -337,6 +345,7 @@ BodyModel BodyModel::to_device(at::Device device) const {
   }
   m.posedirs_t_ = posedirs_t_.to(device, at::kFloat);
   m.face_incidence_ = face_incidence_.to(device, at::kFloat);
+  m.sparse_weights_ = sparse_weights_.to(device, at::kFloat);
   for (auto* level : {&m.levels_.joints, &m.levels_.parent_rows}) {
     for (at::Tensor& t : *level) t = t.to(device);
   }

@@ -101,6 +101,7 @@ class BodyModel {
   LbsData data_;
   SparseMatrix posedirs_t_;      // (3V, 9(J−1)) the transpose, when posedirs is sparse
   SparseMatrix face_incidence_;  // (V,F) ones where a vertex is a corner of a face
+  SparseMatrix sparse_weights_;  // (V,J) the skinning weights, when at most half are non-zero
   // The joint tree by depth, to pose the chain a level at a time (11 matrix products for
   // SMPL-X's 55 joints).
   struct JointLevels {

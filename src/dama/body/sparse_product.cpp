@@ -5,6 +5,7 @@
 #include <ATen/Parallel.h>
 #include <torch/autograd.h>
 
+#include <algorithm>
 #include <utility>
 #include <vector>
 
@@ -34,7 +35,9 @@ void multiply_rows(const Rows& a, const S* x, int64_t columns, S* y) {
   const at::Tensor values = a.coo.values().contiguous();
   const S* val = values.data_ptr<S>();
   const int64_t* start = a.starts.data_ptr<int64_t>();
-  at::parallel_for(0, a.coo.size(0), 64, [&](int64_t begin, int64_t end) {
+  const int64_t rows = a.coo.size(0);
+  const int64_t per_row = std::max<int64_t>(1, values.numel() / std::max<int64_t>(1, rows));
+  at::parallel_for(0, rows, std::max<int64_t>(1, 16384 / per_row), [&](int64_t begin, int64_t end) {
     for (int64_t r = begin; r < end; ++r) {
       S* out = y + r * columns;
       for (int64_t b = 0; b < columns; ++b) out[b] = 0;
