@@ -140,7 +140,7 @@ TEST(DistanceField, IsBilinearInsideAndGrowsWithTheDistanceBeyondTheBorder) {
            at::tensor({4.7f, 2.7f, -1.3f, 1.1f, 7.2f, 2.0f, 1.0f, -2.5f, 2.0f, 4.4f, -3.0f, 9.0f})
                .view({-1, 2})})
           .requires_grad_(true);
-  const at::Tensor d = field.at(xy);
+  const at::Tensor d = field.sample(xy);
   for (int64_t i = 0; i < xy.size(0); ++i) {
     EXPECT_NEAR(d[i].item<double>(), reference(xy[i][0].item<double>(), xy[i][1].item<double>()),
                 1e-4)

@@ -132,13 +132,13 @@ at::Tensor project(const MaskView& v, const at::Tensor& points) {
 
 // Bilinear value of the containment distance at xy (V,2) in view `v`.
 at::Tensor outside_distance_at(const MaskView& v, const at::Tensor& xy) {
-  return v.outside.at(xy);
+  return v.outside.sample(xy);
 }
 
 // Signed distance (px of the view) to the outline at xy (V,2): the fine field, sampled at the
 // same points (a fine cell centre i lies at (i + 0.5) / s − 0.5 in view index coordinates).
 at::Tensor edge_distance_at(const MaskView& v, const at::Tensor& xy) {
-  return v.edge_distance.at(xy) / v.edge_scale;
+  return v.edge_distance.sample(xy) / v.edge_scale;
 }
 
 // (H,W) bool: pixels within `radius` (Chebyshev) of a true pixel of `m` (H,W) bool.
@@ -416,7 +416,7 @@ DistanceField DistanceField::to(at::Device device) const {
   return f;
 }
 
-at::Tensor DistanceField::at(const at::Tensor& xy) const {
+at::Tensor DistanceField::sample(const at::Tensor& xy) const {
   const auto g = xy * to_normalised_ + offset_;  // (N,2)
   // Border padding samples at the clamped point, where the clamp's gradient is zero.
   const auto inside = at::grid_sampler_2d(grid_, g.view({1, 1, -1, 2}), /*bilinear*/ 0,

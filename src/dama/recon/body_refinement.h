@@ -88,7 +88,7 @@ class DistanceField {
   bool defined() const { return grid_.defined(); }
   DistanceField to(at::Device device) const;
   // xy: (N,2) float32 → (N) float32, in cells.
-  at::Tensor at(const at::Tensor& xy) const;
+  at::Tensor sample(const at::Tensor& xy) const;
 
  private:
   at::Tensor grid_;                    // (1,1,H,W)
