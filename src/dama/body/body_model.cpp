@@ -105,8 +105,10 @@ BodyModel::JointLevels BodyModel::joint_levels(const std::vector<int64_t>& paren
   std::vector<std::vector<int64_t>> joints, parent_rows;
   for (int64_t i = 0; i < J; ++i) {
     depth[i] = parents[i] < 0 ? 0 : depth[parents[i]] + 1;  // parents precede their children
-    if (depth[i] == static_cast<int64_t>(joints.size()))
-      joints.emplace_back(), parent_rows.emplace_back();
+    if (depth[i] == static_cast<int64_t>(joints.size())) {
+      joints.emplace_back();
+      parent_rows.emplace_back();
+    }
     row_in_level[i] = static_cast<int64_t>(joints[depth[i]].size());
     joints[depth[i]].push_back(i);
     parent_rows[depth[i]].push_back(parents[i] < 0 ? 0 : row_in_level[parents[i]]);
