@@ -7,8 +7,8 @@
 #   dama     all of dama against PyTorch's libtorch and the Debian libraries that
 #            scripts/device_deps.sh gathered into build-device-deps/ (carry it there), then the
 #            tests that compare CUDA with the CPU (the *Cuda* tests of the rasterizer, the
-#            anchored-to-world map, stage 3, the body model, the body-fit refinement and the
-#            composition)
+#            anchored-to-world map, stage 3, the body model and its sparse products, the body-fit
+#            refinement and the composition)
 #   paper    a synthetic subject at 1024² (dama synth, into build-device-work/) and a timed
 #            `paper`-preset reconstruction of it with --device cuda (limit DAMA_DEVICE_PAPER_SECONDS,
 #            default 420, and no later than the budget allows), then dama eval --device cuda
@@ -94,7 +94,8 @@ if has dama; then
              -DTORCH_CUDA_ARCH_LIST="$TORCH_CUDA_ARCH_LIST" &&
            cmake --build "$full_dir" -j "$(nproc)" \
              --target dama test_render_rasterize test_model_anchored test_recon_stage3 \
-             test_body_smplx test_recon_body_refinement test_compose; } >> "$log" 2>&1; then
+             test_body_smplx test_body_sparse_product test_recon_body_refinement \
+             test_compose; } >> "$log" 2>&1; then
     say "device_check: the build of dama failed (the end of $log says why)"
     tail -60 "$log"
     dama_status='"build failed"'
@@ -104,8 +105,8 @@ if has dama; then
     "$full_dir/tests/test_render_rasterize" --gtest_filter='*Cuda*:*Device*' 2>&1 | tee -a "$log"
     rasterize_status=${PIPESTATUS[0]}
     dama_status="{\"rasterize_tests\": $rasterize_status"
-    for t in test_model_anchored test_recon_stage3 test_body_smplx test_recon_body_refinement \
-      test_compose; do
+    for t in test_model_anchored test_recon_stage3 test_body_smplx test_body_sparse_product \
+      test_recon_body_refinement test_compose; do
       "$full_dir/tests/$t" --gtest_filter='*Cuda*' 2>&1 | tee -a "$log"
       dama_status="$dama_status, \"$t\": ${PIPESTATUS[0]}"
     done
