@@ -43,6 +43,13 @@ if(DAMA_KERNELS_ONLY)
 endif()
 
 find_package(Torch REQUIRED)
+# A libtorch that needs a newer C++ than 17 (PyTorch's from 2.13 on need C++20) says so on its
+# target, but that property does not pass to the targets that link it.
+get_target_property(DAMA_TORCH_CXX_STANDARD torch CXX_STANDARD)
+if(DAMA_TORCH_CXX_STANDARD AND DAMA_TORCH_CXX_STANDARD GREATER CMAKE_CXX_STANDARD)
+  message(STATUS "dama: C++${DAMA_TORCH_CXX_STANDARD}, as this libtorch requires")
+  set(CMAKE_CXX_STANDARD ${DAMA_TORCH_CXX_STANDARD})
+endif()
 find_package(nlohmann_json 3 REQUIRED)
 find_package(CLI11 REQUIRED)
 find_package(PkgConfig REQUIRED)

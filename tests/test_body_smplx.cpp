@@ -1,6 +1,7 @@
 // SMPL-X loading and LBS against a deliberately naive per-vertex implementation, on small
 // random models written by real numpy in the SMPL-X npz layout.
 #include <ATen/ATen.h>
+#include <ATen/core/grad_mode.h>
 #include <gtest/gtest.h>
 #include <torch/cuda.h>
 

@@ -1,6 +1,7 @@
 // The whole pipeline through the command line, on a tiny synthetic scene: synth → reconstruct
 // (test preset) → eval, and a run killed mid-stage then resumed, which must reproduce the
 // uninterrupted run's files exactly.
+#include <ATen/ATen.h>
 #include <gtest/gtest.h>
 #include <signal.h>
 

@@ -1,6 +1,7 @@
 #include "dama/avatar/avatar_render.h"
 
 #include <ATen/ATen.h>
+#include <ATen/core/grad_mode.h>
 
 #include <algorithm>
 #include <cmath>

@@ -1,6 +1,7 @@
 #include "dama/avatar/garment_mesh.h"
 
 #include <ATen/ATen.h>
+#include <ATen/core/grad_mode.h>
 
 #include <algorithm>
 #include <sstream>

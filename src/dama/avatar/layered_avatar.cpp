@@ -1,6 +1,7 @@
 #include "dama/avatar/layered_avatar.h"
 
 #include <ATen/ATen.h>
+#include <ATen/core/grad_mode.h>
 
 #include <set>
 

@@ -1,6 +1,7 @@
 #include "dama/eval/body_error.h"
 
 #include <ATen/ATen.h>
+#include <ATen/core/grad_mode.h>
 
 #include "dama/body/skeleton.h"
 

@@ -1,6 +1,7 @@
 #include "dama/model/body_rig.h"
 
 #include <ATen/ATen.h>
+#include <ATen/core/grad_mode.h>
 
 #include "dama/geometry/trimesh.h"
 

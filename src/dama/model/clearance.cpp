@@ -1,6 +1,7 @@
 #include "dama/model/clearance.h"
 
 #include <ATen/ATen.h>
+#include <ATen/core/grad_mode.h>
 
 #include "dama/geometry/knn.h"
 #include "dama/geometry/mesh_distance.h"

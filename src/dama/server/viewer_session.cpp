@@ -1,6 +1,7 @@
 #include "dama/server/viewer_session.h"
 
 #include <ATen/ATen.h>
+#include <ATen/core/grad_mode.h>
 
 #include <algorithm>
 #include <chrono>
