@@ -6,6 +6,7 @@
 
 #include <cmath>
 #include <set>
+#include <utility>
 
 #include "dama/avatar/avatar_render.h"
 #include "dama/core/labels.h"
@@ -89,7 +90,9 @@ recon::TrainingData render_scene(const model::PosedRig& rig, const geometry::Tri
   data.rig_radius = 1.1;
   for (const auto& cam : cameras(16, 128)) {
     const auto r = render::render_mesh(mesh, cam, rs);
-    data.train.push_back({cam, r.rgb, r.labels.to(torch::kLong), r.alpha});
+    recon::View v{cam, r.rgb, r.labels.to(torch::kLong), r.alpha, at::Tensor()};
+    v.covered = recon::covered_labels(v);  // as a loaded training view has it
+    data.train.push_back(std::move(v));
   }
   return data;
 }
