@@ -245,7 +245,10 @@ TEST(GarmentMesh, SkinnedGlbRoundTripsThroughAssimp) {
   EXPECT_TRUE(im.has_colors);
   EXPECT_EQ(static_cast<std::int64_t>(im.bone_names.size()), s.rig.fine.num_joints());
   EXPECT_LE((im.bone_weight_sums - 1).abs().max().item<double>(), 1e-4);
-  EXPECT_TRUE(at::allclose(im.vertices, m.vertices, 0, 1e-6));  // the mesh sits at the bind pose
+  // The mesh sits at the bind pose, triangle by triangle (an importer may renumber the vertices:
+  // assimp 6 numbers a glTF mesh's vertices in the order its faces first use them).
+  EXPECT_TRUE(at::allclose(im.vertices.index_select(0, im.faces.reshape({-1})),
+                           m.vertices.index_select(0, m.faces.reshape({-1})), 0, 1e-6));
 }
 
 TEST(GarmentMesh, SkinnedBindMeshFollowsTheBodyIntoThePose) {

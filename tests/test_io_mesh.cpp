@@ -504,8 +504,16 @@ TEST(PartsGlb, RoundTripsThroughAssimp) {
   EXPECT_TRUE(imported.meshes[0].has_colors);
   EXPECT_FALSE(imported.meshes[1].has_colors);
   EXPECT_TRUE(imported.meshes[0].has_normals && imported.meshes[1].has_normals);
-  EXPECT_TRUE(at::allclose(imported.meshes[0].vertices, colored_box().vertices, 0, 0));
-  EXPECT_TRUE(at::allclose(imported.meshes[1].vertices, textured_quad().vertices, 0, 0));
+  // The same triangles, corner by corner: an importer may renumber the vertices (assimp 6 numbers
+  // a glTF mesh's vertices in the order its faces first use them).
+  const auto corners = [](const at::Tensor& v, const at::Tensor& f) {
+    return v.index_select(0, f.reshape({-1}));
+  };
+  const io::GlbPart box_part = colored_box(), quad_part = textured_quad();
+  EXPECT_TRUE(at::equal(corners(imported.meshes[0].vertices, imported.meshes[0].faces),
+                        corners(box_part.vertices, box_part.faces)));
+  EXPECT_TRUE(at::equal(corners(imported.meshes[1].vertices, imported.meshes[1].faces),
+                        corners(quad_part.vertices, quad_part.faces)));
 
   Assimp::Importer importer;
   const aiScene* scene = importer.ReadFile(path.string(), aiProcess_Triangulate);

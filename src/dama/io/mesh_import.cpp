@@ -53,6 +53,12 @@ ImportedMesh summarise(const aiMesh& m) {
     v[3 * i + 1] = m.mVertices[i].y;
     v[3 * i + 2] = m.mVertices[i].z;
   }
+  out.faces = at::empty({out.num_faces, 3}, at::kLong);
+  int64_t* corner = out.faces.data_ptr<int64_t>();
+  for (unsigned f = 0; f < m.mNumFaces; ++f) {
+    if (m.mFaces[f].mNumIndices != 3) continue;
+    for (int k = 0; k < 3; ++k) *corner++ = m.mFaces[f].mIndices[k];
+  }
   out.bone_weight_sums = at::zeros({out.num_vertices}, at::kFloat);
   float* sums = out.bone_weight_sums.data_ptr<float>();
   for (unsigned b = 0; b < m.mNumBones; ++b) {

@@ -23,6 +23,7 @@ struct ImportedMesh {
   std::vector<std::string> bone_names;  // one per bone
   at::Tensor bone_weight_sums;          // (V) float32 sum of all bone weights on each vertex
   at::Tensor vertices;                  // (V,3) float32 as imported
+  at::Tensor faces;                     // (num_faces,3) int64 the triangles' vertex indices
 };
 
 struct ImportedScene {
