@@ -18,6 +18,9 @@ fi
 # A mirror's unstable suite can be a snapshot whose Release file has expired.
 echo 'Acquire::Check-Valid-Until "false";' > "$root/etc/apt/apt.conf.d/99dama-snapshot"
 cp /etc/resolv.conf "$root/etc/resolv.conf"
+# This machine's own certificate authorities (for npm behind a TLS proxy, say).
+mkdir -p "$root/usr/local/share/ca-certificates"
+cp -r /usr/local/share/ca-certificates/. "$root/usr/local/share/ca-certificates/" 2> /dev/null || true
 mountpoint -q "$root/proc" || mount -t proc proc "$root/proc"
 mountpoint -q "$root/dev" || mount --bind /dev "$root/dev"
 trap 'umount "$root/dev" "$root/proc" 2> /dev/null || true' EXIT
@@ -27,7 +30,9 @@ git clone -q "$(pwd)" "$root/root/dama"
 chroot "$root" /bin/bash -c '
   set -uo pipefail
   cd /root/dama
-  apt-get update -qq && DEBIAN_FRONTEND=noninteractive apt-get install -y -qq git sudo > /dev/null
+  apt-get update -qq &&
+    DEBIAN_FRONTEND=noninteractive apt-get install -y -qq git sudo ca-certificates > /dev/null
+  update-ca-certificates > /dev/null
   scripts/setup.sh > /root/setup.log 2>&1
   setup=$?
   ctest --test-dir build --output-on-failure -j 2 --no-tests=error > /root/ctest.log 2>&1
@@ -42,5 +47,7 @@ chroot "$root" /bin/bash -c '
     grep -E "tests passed|tests failed" /root/ctest.log || true
     sed -n "/The following tests FAILED/,\$p" /root/ctest.log
   } > /root/newer_libtorch_check.txt
-'
+  [ "$setup" = 0 ] && [ "$tests" = 0 ]
+' && status=0 || status=$?
 cat "$root/root/newer_libtorch_check.txt"
+exit "$status"
