@@ -1,8 +1,8 @@
 // dama view: a local web viewer for layered avatars — toggle, reorder, remove, transfer, animate,
 // save — served over HTTP until Ctrl-C.
-#include <pthread.h>
 #include <unistd.h>
 
+#include <cerrno>
 #include <csignal>
 #include <cstdlib>
 #include <memory>
@@ -54,27 +54,43 @@ void require_libraries(const fs::path& dir) {
   }
 }
 
-sigset_t stop_signals() {
-  sigset_t set;
-  sigemptyset(&set);
-  sigaddset(&set, SIGINT);
-  sigaddset(&set, SIGTERM);
-  sigaddset(&set, SIGUSR1);
-  return set;
+// The write end of the pipe that the stop signals' handler writes to (-1 before it is made).
+int stop_pipe_write = -1;
+
+extern "C" void write_stop_byte(int) {
+  const char byte = 1;
+  [[maybe_unused]] const ssize_t written = write(stop_pipe_write, &byte, 1);
 }
 
-// Serves until SIGINT or SIGTERM: the signals are blocked (before any worker thread starts, so
-// in every thread) and one thread waits for them, so the server stops outside a signal handler.
-void serve_until_signal(dama::server::ViewerServer& server) {
-  const sigset_t set = stop_signals();
-  std::thread waiter([&server, set] {
-    int signal = 0;
-    sigwait(&set, &signal);
-    if (signal != SIGUSR1) dama::log_info("dama view: stopping");
+// SIGINT and SIGTERM write a byte to a pipe that serve_until_signal reads. A handler, not a
+// blocked signal taken by sigwait: a thread that libtorch started before main (newer ones do)
+// would keep the signal unblocked and take its default action, ending the process at once.
+int catch_stop_signals() {
+  int fds[2];
+  dama::require(pipe(fds) == 0, "dama view", "cannot make the pipe for Ctrl-C");
+  stop_pipe_write = fds[1];
+  struct sigaction action {};
+  action.sa_handler = write_stop_byte;
+  sigemptyset(&action.sa_mask);
+  action.sa_flags = SA_RESTART;
+  sigaction(SIGINT, &action, nullptr);
+  sigaction(SIGTERM, &action, nullptr);
+  return fds[0];
+}
+
+// Serves until a stop signal; one thread waits on the pipe, so the server stops outside the
+// signal handler.
+void serve_until_signal(dama::server::ViewerServer& server, int stop_pipe_read) {
+  std::thread waiter([&server, stop_pipe_read] {
+    char byte = 0;
+    while (read(stop_pipe_read, &byte, 1) < 0 && errno == EINTR) {
+    }
+    if (byte == 1) dama::log_info("dama view: stopping");
     server.stop();
   });
   server.run();
-  kill(getpid(), SIGUSR1);  // wakes the waiter when the server stopped by itself
+  const char stopped_by_itself = 2;  // wakes the waiter
+  [[maybe_unused]] const ssize_t written = write(stop_pipe_write, &stopped_by_itself, 1);
   waiter.join();
 }
 
@@ -109,8 +125,7 @@ void setup(CLI::App& cmd) {
   dama::cli::add_device_option(cmd, args->refine.device, "where the refinements run");
   cmd.callback([args] {
     dama::render::select_device(args->refine.device);
-    const sigset_t signals = stop_signals();
-    pthread_sigmask(SIG_BLOCK, &signals, nullptr);
+    const int stop_pipe_read = catch_stop_signals();  // a Ctrl-C while loading stops it once served
     const fs::path dir = viewer_dir(*args);
     require_libraries(dir);
     dama::require(args->up == "z" || args->up == "y", "--up", "must be z or y");
@@ -137,7 +152,7 @@ void setup(CLI::App& cmd) {
     // The URL goes to stdout whatever the log level: scripts read it to find a free port.
     std::printf("dama view: serving http://%s:%d/ (Ctrl-C stops)\n", host.c_str(), port);
     std::fflush(stdout);
-    serve_until_signal(server);
+    serve_until_signal(server, stop_pipe_read);
   });
 }
 
