@@ -16,6 +16,13 @@ packages=(
   python3-numpy
   python3-dev python3-torch pybind11-dev python3-pytest
 )
+# Debian's CUDA builds of libtorch (contrib: libtorch-cuda-dev, python3-torch-cuda) conflict with
+# the CPU ones and serve as well: where one is installed it is kept.
+installed() { dpkg-query -W -f='${Status}' "$1" 2> /dev/null | grep -q "install ok installed"; }
+for p in libtorch-dev python3-torch; do
+  cuda="${p/torch/torch-cuda}"
+  installed "$cuda" && packages=("${packages[@]/#$p/$cuda}")
+done
 # shellcheck disable=SC2206  # a space-separated list of package names
 packages+=(${DAMA_SETUP_EXTRA_PACKAGES:-})
 # Node.js for the viewer's packages (npm ci) and its browser test; Debian's unless one is there.
@@ -23,7 +30,7 @@ command -v npm > /dev/null || packages+=(nodejs npm)
 
 missing=()
 for p in "${packages[@]}"; do
-  dpkg-query -W -f='${Status}' "$p" 2>/dev/null | grep -q "install ok installed" || missing+=("$p")
+  installed "$p" || missing+=("$p")
 done
 if ((${#missing[@]})); then
   echo "setup: installing ${missing[*]}"
