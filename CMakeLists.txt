@@ -12,6 +12,14 @@ set(DAMA_PYTHON "AUTO" CACHE STRING
 option(DAMA_FUZZ "Build the libFuzzer targets of fuzz/ (clang; scripts/fuzz.sh)" OFF)
 option(DAMA_SANITIZE "The ASan + UBSan build of scripts/sanitize.sh (flags given there)" OFF)
 
+# The CUDA kernels' architectures (cmake/dama_cuda.cmake): sm_90 SASS plus compute_90 PTX unless
+# -DCMAKE_CUDA_ARCHITECTURES or CUDAARCHS says otherwise; cached before a CUDA libtorch's CMake
+# package enables CUDA with the compiler's default.
+if(DEFINED ENV{CUDAARCHS})
+  set(CMAKE_CUDA_ARCHITECTURES "$ENV{CUDAARCHS}" CACHE STRING "CUDA architectures of dama's kernels")
+else()
+  set(CMAKE_CUDA_ARCHITECTURES 90 CACHE STRING "CUDA architectures of dama's kernels")
+endif()
 if(NOT CMAKE_BUILD_TYPE AND NOT CMAKE_CONFIGURATION_TYPES)
   set(CMAKE_BUILD_TYPE Release CACHE STRING "Build type" FORCE)
 endif()
@@ -43,6 +51,12 @@ if(DAMA_KERNELS_ONLY)
 endif()
 
 find_package(Torch REQUIRED)
+# A CUDA libtorch's CMake package enables CUDA itself and sets, for every CUDA target, its own
+# architectures (CMAKE_CUDA_ARCHITECTURES OFF, -gencode flags from TORCH_CUDA_ARCH_LIST or a
+# default list) and flags, in variables that hide the cache's. dama's kernels include no
+# libtorch: they keep the architectures and flags of dama's own build.
+unset(CMAKE_CUDA_ARCHITECTURES)
+unset(CMAKE_CUDA_FLAGS)
 # A libtorch that needs a newer C++ than 17 (PyTorch's from 2.13 on need C++20) says so on its
 # target, but that property does not pass to the targets that link it.
 get_target_property(DAMA_TORCH_CXX_STANDARD torch CXX_STANDARD)

@@ -1,8 +1,7 @@
 # The CUDA kernels (the rasterizer's, src/dama/render/cuda/, docs/rasterizer.md; the anchor map's,
-# src/dama/model/cuda/): built whenever nvcc is
-# found (DAMA_CUDA=AUTO) or required (ON), for sm_90 SASS plus compute_90 PTX unless
-# CMAKE_CUDA_ARCHITECTURES says otherwise. Compiling needs no GPU; the kernel check
-# (test_cuda_kernels) and the benchmark (bench_cuda_rasterizer) need no libtorch either: they
+# src/dama/model/cuda/): built whenever nvcc is found (DAMA_CUDA=AUTO) or required (ON), for
+# CMAKE_CUDA_ARCHITECTURES (90 unless given: CMakeLists.txt). Compiling needs no GPU; the kernel
+# check (test_cuda_kernels) and the benchmark (bench_cuda_rasterizer) need no libtorch either: they
 # compare against the CPU kernels built as a standalone library. Sets DAMA_HAVE_CUDA.
 set(DAMA_HAVE_CUDA OFF)
 if(DAMA_FUZZ OR DAMA_SANITIZE)
@@ -12,9 +11,6 @@ elseif(NOT DAMA_CUDA STREQUAL "OFF")
   include(CheckLanguage)
   check_language(CUDA)
   if(CMAKE_CUDA_COMPILER)
-    if(NOT DEFINED CMAKE_CUDA_ARCHITECTURES)
-      set(CMAKE_CUDA_ARCHITECTURES 90)
-    endif()
     enable_language(CUDA)
     set(DAMA_HAVE_CUDA ON)
   elseif(DAMA_CUDA STREQUAL "ON")

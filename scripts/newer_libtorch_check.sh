@@ -47,18 +47,31 @@ chroot "$root" /usr/bin/env DAMA_LIBTORCH="$flavour" /bin/bash -c '
     DEBIAN_FRONTEND=noninteractive apt-get install -y -qq git sudo ca-certificates > /dev/null
   update-ca-certificates > /dev/null
   if [ "$DAMA_LIBTORCH" = cuda ]; then
-    # Debian`s nvidia-cudnn is a script that downloads cuDNN from NVIDIA at install time, which
-    # no machine here can reach; dama calls no cuDNN, so a placeholder package stands in for it.
-    # Without a GPU nothing loads it.
+    # The nvidia-cudnn package of Debian is a script that downloads cuDNN from NVIDIA when it is
+    # installed, which no machine here can reach. dama calls no cuDNN, and without a GPU libtorch
+    # never does, but libtorch_cuda needs a libcudnn.so.9 to load (bound at load time): a
+    # placeholder package stands in for the script, and a library of stubs that abort stands in
+    # for cuDNN, with the symbols and the version that libtorch imports.
     mkdir -p /root/placeholder-cudnn/DEBIAN
     printf "%s\n" "Package: nvidia-cudnn" "Version: 9.0.0.312~placeholder" "Architecture: amd64" \
       "Maintainer: dama <dama@localhost>" "Description: placeholder for the cuDNN download script" \
       > /root/placeholder-cudnn/DEBIAN/control
     dpkg-deb --build /root/placeholder-cudnn /root/placeholder-cudnn.deb > /dev/null
     dpkg -i /root/placeholder-cudnn.deb > /dev/null
-    DEBIAN_FRONTEND=noninteractive apt-get install -y -qq --no-install-recommends \
+    DEBIAN_FRONTEND=noninteractive apt-get install -y -qq --no-install-recommends build-essential \
       nvidia-cuda-toolkit libtorch-cuda-dev python3-torch-cuda > /root/cuda-install.log 2>&1 ||
       { tail -30 /root/cuda-install.log; exit 2; }
+    (
+      set -e
+      cd /root/placeholder-cudnn
+      objdump -T /usr/lib/x86_64-linux-gnu/libtorch_cuda.so /usr/lib/x86_64-linux-gnu/libtorch_python.so |
+        awk "/[(]libcudnn[.]so[.]9[)]/ {print \$NF}" | sort -u > symbols
+      { echo "#include <stdlib.h>"; sed "s/.*/void &(void) { abort(); }/" symbols; } > stubs.c
+      { echo "libcudnn.so.9 { global:"; sed "s/.*/  &;/" symbols; echo "local: *; };"; } > stubs.map
+      gcc -shared -fPIC -Wl,-soname,libcudnn.so.9 -Wl,--version-script=stubs.map stubs.c \
+        -o /usr/local/lib/libcudnn.so.9
+      ldconfig
+    ) || { echo "newer_libtorch_check: the cuDNN stubs failed"; exit 2; }
   fi
   scripts/setup.sh > /root/setup.log 2>&1
   setup=$?
