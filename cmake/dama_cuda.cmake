@@ -13,6 +13,15 @@ elseif(NOT DAMA_CUDA STREQUAL "OFF")
   if(CMAKE_CUDA_COMPILER)
     enable_language(CUDA)
     set(DAMA_HAVE_CUDA ON)
+    # The executables are linked by the C++ compiler with its own C++ runtime. A CUDA host compiler
+    # older than it (nvcc refuses newer ones: Debian 13's CUDA 12.4 compiles with GCC 13 beside
+    # the system's GCC 14) would otherwise put its own, older libstdc++ first on the link line.
+    foreach(dir IN LISTS CMAKE_CUDA_IMPLICIT_LINK_DIRECTORIES)
+      if(EXISTS "${dir}/libstdc++.so" AND NOT dir IN_LIST CMAKE_CXX_IMPLICIT_LINK_DIRECTORIES)
+        list(REMOVE_ITEM CMAKE_CUDA_IMPLICIT_LINK_DIRECTORIES "${dir}")
+        message(STATUS "dama: links without the CUDA host compiler's C++ runtime in ${dir}")
+      endif()
+    endforeach()
   elseif(DAMA_CUDA STREQUAL "ON")
     message(FATAL_ERROR "DAMA_CUDA=ON but no CUDA compiler (nvcc) was found")
   else()

@@ -6,15 +6,16 @@ if(DAMA_PYTHON STREQUAL "OFF")
 endif()
 
 # The system interpreter, whose torch is Debian's python3-torch (another python3 may come first
-# on PATH).
-if(NOT DEFINED Python3_EXECUTABLE AND EXISTS /usr/bin/python3)
-  set(Python3_EXECUTABLE /usr/bin/python3)
+# on PATH). FindPython's `Python`, not `Python3`: pybind11 takes `Python` when both are found, and
+# a CUDA libtorch's CMake package finds `Python` (its interpreter alone).
+if(NOT DEFINED Python_EXECUTABLE AND EXISTS /usr/bin/python3)
+  set(Python_EXECUTABLE /usr/bin/python3)
 endif()
-find_package(Python3 COMPONENTS Interpreter Development.Module)
+find_package(Python 3 COMPONENTS Interpreter Development.Module)
 find_package(pybind11 CONFIG QUIET)
 find_library(DAMA_TORCH_PYTHON_LIBRARY torch_python HINTS ${TORCH_INSTALL_PREFIX}/lib)
 set(missing "")
-if(NOT Python3_FOUND)
+if(NOT Python_FOUND)
   list(APPEND missing "Python 3 headers (python3-dev)")
 endif()
 if(NOT pybind11_FOUND)
@@ -23,12 +24,12 @@ endif()
 if(NOT DAMA_TORCH_PYTHON_LIBRARY)
   list(APPEND missing "libtorch_python (python3-torch)")
 endif()
-if(Python3_FOUND)
-  execute_process(COMMAND ${Python3_EXECUTABLE} -c "import torch; print(torch.__version__)"
+if(Python_FOUND)
+  execute_process(COMMAND ${Python_EXECUTABLE} -c "import torch; print(torch.__version__)"
                   OUTPUT_VARIABLE python_torch_version OUTPUT_STRIP_TRAILING_WHITESPACE
                   RESULT_VARIABLE python_torch_missing ERROR_QUIET)
   if(python_torch_missing)
-    list(APPEND missing "torch for ${Python3_EXECUTABLE} (python3-torch)")
+    list(APPEND missing "torch for ${Python_EXECUTABLE} (python3-torch)")
   endif()
 endif()
 if(missing)
@@ -39,7 +40,7 @@ if(missing)
   message(STATUS "dama: the Python module is not built; missing: ${missing_text}")
   return()
 endif()
-message(STATUS "dama: Python module for ${Python3_EXECUTABLE} (torch ${python_torch_version})")
+message(STATUS "dama: Python module for ${Python_EXECUTABLE} (torch ${python_torch_version})")
 
 file(GLOB binding_sources CONFIGURE_DEPENDS ${CMAKE_CURRENT_SOURCE_DIR}/src/*.cpp)
 # NO_EXTRAS: no link-time optimisation of the whole library into the module (minutes of linking).
@@ -51,4 +52,4 @@ add_custom_command(TARGET _dama POST_BUILD
                    COMMAND ${CMAKE_COMMAND} -E copy_if_different
                            ${CMAKE_CURRENT_SOURCE_DIR}/dama/__init__.py ${package_dir}/__init__.py)
 set(DAMA_PYTHON_PACKAGE_PARENT ${CMAKE_BINARY_DIR}/python PARENT_SCOPE)
-set(DAMA_PYTHON_EXECUTABLE ${Python3_EXECUTABLE} PARENT_SCOPE)
+set(DAMA_PYTHON_EXECUTABLE ${Python_EXECUTABLE} PARENT_SCOPE)

@@ -82,8 +82,9 @@ if has dama; then
   torch_prefix="$(python3 -c 'import torch; print(torch.utils.cmake_prefix_path)' 2>> "$log")"
   say "device_check: torch $(python3 -c 'import torch; print(torch.__version__, "CUDA",
     torch.version.cuda, "cxx11 ABI", torch.compiled_with_cxx11_abi())' 2>&1)"
-  # Torch's CMake replaces CMAKE_CUDA_ARCHITECTURES by its own -gencode flags, from
-  # TORCH_CUDA_ARCH_LIST (else from the GPU it detects, or a list that CUDA 13 refuses).
+  # Torch's CMake computes -gencode flags for CUDA code from TORCH_CUDA_ARCH_LIST (else from the
+  # GPU it detects, or a default list); dama's kernels keep their own (CMakeLists.txt), so the
+  # list only spares it the detection.
   export TORCH_CUDA_ARCH_LIST="${DAMA_TORCH_CUDA_ARCH_LIST:-9.0+PTX}"
   start=$(date +%s)
   if [ ! -d "$deps" ]; then
