@@ -40,6 +40,7 @@ trap 'umount "$root/dev" "$root/proc" 2> /dev/null || true' EXIT
 
 rm -rf "$root/root/dama"
 git clone -q "$(pwd)" "$root/root/dama"
+# shellcheck disable=SC2016  # the script runs in the chroot, which expands it
 chroot "$root" /usr/bin/env DAMA_LIBTORCH="$flavour" /bin/bash -c '
   set -uo pipefail
   cd /root/dama
