@@ -76,8 +76,10 @@ full_dir="${DAMA_DEVICE_FULL_DIR:-build-device-full}"
 dama="$full_dir/apps/dama/dama"
 if has dama || has paper; then
   export PATH="$deps/bin:$PATH" PKG_CONFIG_LIBDIR="$deps/lib/x86_64-linux-gnu/pkgconfig"
-  export LD_LIBRARY_PATH="$deps/lib/x86_64-linux-gnu:${LD_LIBRARY_PATH:-}"
 fi
+# Runs one of the programs built against the prefix, which load its libraries (and those load
+# more of them). Only these: the machine's own programs (cmake, python3) keep their libraries.
+with_deps() { LD_LIBRARY_PATH="$deps/lib/x86_64-linux-gnu${LD_LIBRARY_PATH:+:$LD_LIBRARY_PATH}" "$@"; }
 if has dama; then
   torch_prefix="$(python3 -c 'import torch; print(torch.utils.cmake_prefix_path)' 2>> "$log")"
   say "device_check: torch $(python3 -c 'import torch; print(torch.__version__, "CUDA",
@@ -103,12 +105,12 @@ if has dama; then
     exit_status=2
   else
     say "device_check: dama built in $(($(date +%s) - start)) s"
-    "$full_dir/tests/test_render_rasterize" --gtest_filter='*Cuda*:*Device*' 2>&1 | tee -a "$log"
+    with_deps "$full_dir/tests/test_render_rasterize" --gtest_filter='*Cuda*:*Device*' 2>&1 | tee -a "$log"
     rasterize_status=${PIPESTATUS[0]}
     dama_status="{\"rasterize_tests\": $rasterize_status"
     for t in test_model_anchored test_recon_stage3 test_body_smplx test_body_sparse_product \
       test_recon_body_refinement test_compose; do
-      "$full_dir/tests/$t" --gtest_filter='*Cuda*' 2>&1 | tee -a "$log"
+      with_deps "$full_dir/tests/$t" --gtest_filter='*Cuda*' 2>&1 | tee -a "$log"
       dama_status="$dama_status, \"$t\": ${PIPESTATUS[0]}"
     done
     dama_status="$dama_status}"
@@ -125,14 +127,14 @@ if has paper; then
     w="${DAMA_DEVICE_WORK:-build-device-work}"
     rm -rf "$w/avatar"
     start=$(date +%s)
-    [ -f "$w/data/scene.json" ] || "$dama" --quiet synth --subject 0 --res 1024 --fit-noise-deg 0 \
+    [ -f "$w/data/scene.json" ] || with_deps "$dama" --quiet synth --subject 0 --res 1024 --fit-noise-deg 0 \
       --fit-noise-shape 0 --fit-noise-transl 0 --out "$w/data" >> "$log" 2>&1
     say "device_check: synthetic subject at 1024² in $(($(date +%s) - start)) s"
     # What is left after the evaluation's 60 s, and no more than the phase's own limit.
     limit=$(($(seconds_left) - 60))
     [ "$limit" -gt "${DAMA_DEVICE_PAPER_SECONDS:-420}" ] && limit=${DAMA_DEVICE_PAPER_SECONDS:-420}
     start=$(date +%s)
-    timeout "$limit" "$dama" reconstruct --data "$w/data" --out "$w/avatar" --preset paper \
+    with_deps timeout "$limit" "$dama" reconstruct --data "$w/data" --out "$w/avatar" --preset paper \
       --device cuda 2>&1 | tr '\r' '\n' > "$out/paper_progress.log"
     rc=${PIPESTATUS[0]}
     seconds=$(($(date +%s) - start))
@@ -142,7 +144,7 @@ if has paper; then
     metrics=null
     if [ "$rc" = 0 ]; then
       cp "$w/avatar/summary.json" "$out/paper_summary.json" && summary="$(cat "$out/paper_summary.json")"
-      if timeout "$(($(seconds_left) > 30 ? $(seconds_left) : 30))" "$dama" eval \
+      if with_deps timeout "$(($(seconds_left) > 30 ? $(seconds_left) : 30))" "$dama" eval \
            --avatar "$w/avatar" --data "$w/data" --device cuda >> "$log" 2>&1; then
         cp "$w/avatar/metrics.json" "$out/paper_metrics.json" && metrics="$(cat "$out/paper_metrics.json")"
       fi

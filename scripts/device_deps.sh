@@ -44,7 +44,17 @@ for pc in libzip cpp-httplib; do
   sed -e 's|^prefix=/usr$|prefix=${pcfiledir}/../../..|' -e '/^Requires.private:/d' \
     "/usr/lib/$arch/pkgconfig/$pc.pc" > "$prefix/lib/$arch/pkgconfig/$pc.pc"
 done
-cp /usr/bin/pkgconf "$prefix/bin/"
+# pkgconf with its library in libexec/, behind a wrapper that points the loader there for it alone:
+# the prefix's libraries are never on the search path of the machine's own programs (a newer
+# system's cmake, say, would load the prefix's older OpenSSL and stop).
+mkdir -p "$prefix/libexec"
+cp /usr/bin/pkgconf "$prefix/libexec/"
+cp -L "$(ldd /usr/bin/pkgconf | awk '/libpkgconf/ {print $3}')" "$prefix/libexec/"
+cat > "$prefix/bin/pkgconf" << 'EOF_WRAPPER'
+#!/bin/sh
+libexec="$(dirname "$(readlink -f "$0")")/../libexec"
+LD_LIBRARY_PATH="$libexec${LD_LIBRARY_PATH:+:$LD_LIBRARY_PATH}" exec "$libexec/pkgconf" "$@"
+EOF_WRAPPER
+chmod +x "$prefix/bin/pkgconf"
 ln -sf pkgconf "$prefix/bin/pkg-config"
-cp -L "$(ldd /usr/bin/pkgconf | awk '/libpkgconf/ {print $3}')" "$prefix/lib/$arch/"
 du -sh "$prefix"
