@@ -93,6 +93,7 @@ if has dama; then
     dama_status='"not run: no build-device-deps/ (scripts/device_deps.sh, then carry it)"'
   elif ! { cmake -S . -B "$full_dir" "${generator[@]}" -DCMAKE_BUILD_TYPE=Release \
              -DCMAKE_PREFIX_PATH="$deps;$torch_prefix" -DDAMA_BUILD_BENCH=OFF -DDAMA_PYTHON=OFF \
+             -DCMAKE_EXE_LINKER_FLAGS="-Wl,-rpath-link,$deps/lib/x86_64-linux-gnu" \
              -DCMAKE_CUDA_ARCHITECTURES="${DAMA_CUDA_ARCHITECTURES:-90}" \
              -DTORCH_CUDA_ARCH_LIST="$TORCH_CUDA_ARCH_LIST" &&
            cmake --build "$full_dir" -j "$(nproc)" \

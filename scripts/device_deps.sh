@@ -20,6 +20,11 @@ done
 cp "/usr/include/$arch/jconfig.h" "$prefix/include/"
 cp -r "/usr/lib/$arch/cmake/assimp-5.2" "/usr/lib/$arch/cmake/GTest" "$prefix/lib/$arch/cmake/"
 cp -r /usr/share/cmake/CLI11 /usr/share/cmake/nlohmann_json "$prefix/share/cmake/"
+# assimp's CMake package asks for draco's, whose files name /usr; assimp's targets use none of it
+# (libdraco.so.7 comes below, as a library that libassimp loads), so an empty package stands in.
+mkdir -p "$prefix/lib/$arch/cmake/draco"
+echo "# Stands in for draco's CMake package, which assimp's asks for (scripts/device_deps.sh)." \
+  > "$prefix/lib/$arch/cmake/draco/draco-config.cmake"
 cp "/usr/lib/$arch/"lib{gtest,gtest_main,gmock,gmock_main}.a "$prefix/lib/$arch/"
 
 # The libraries dama links, their link-time names, and what they load that is not glibc, the GCC
