@@ -18,13 +18,17 @@ for header in assimp nlohmann CLI gtest gmock stb nanoflann.hpp httplib.h zip.h 
   cp -r "/usr/include/$header" "$prefix/include/"
 done
 cp "/usr/include/$arch/jconfig.h" "$prefix/include/"
+# httplib.h, built with OpenSSL, zlib and brotli support, includes their headers.
+cp -r /usr/include/openssl /usr/include/brotli "$prefix/include/"
+cp "/usr/include/$arch/openssl/"*.h "$prefix/include/openssl/"
 cp -r "/usr/lib/$arch/cmake/assimp-5.2" "/usr/lib/$arch/cmake/GTest" "$prefix/lib/$arch/cmake/"
 cp -r /usr/share/cmake/CLI11 /usr/share/cmake/nlohmann_json "$prefix/share/cmake/"
-# assimp's CMake package asks for draco's, whose files name /usr; assimp's targets use none of it
-# (libdraco.so.7 comes below, as a library that libassimp loads), so an empty package stands in.
-mkdir -p "$prefix/lib/$arch/cmake/draco"
-echo "# Stands in for draco's CMake package, which assimp's asks for (scripts/device_deps.sh)." \
-  > "$prefix/lib/$arch/cmake/draco/draco-config.cmake"
+# assimp's CMake package, made relocatable: it asks for draco's (whose files name /usr) and names
+# /usr's libz.so, draco::draco and -lminizip for its users to link, which only a static libassimp
+# needs (the shared one loads them itself, from the prefix below).
+sed -i '/find_package(draco/d' "$prefix/lib/$arch/cmake/assimp-5.2/assimpConfig.cmake"
+sed -i 's|^  INTERFACE_LINK_LIBRARIES .*$|  INTERFACE_LINK_LIBRARIES ""|' \
+  "$prefix/lib/$arch/cmake/assimp-5.2/assimpTargets.cmake"
 cp "/usr/lib/$arch/"lib{gtest,gtest_main,gmock,gmock_main}.a "$prefix/lib/$arch/"
 
 # The libraries dama links, their link-time names, and what they load that is not glibc, the GCC
