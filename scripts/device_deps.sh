@@ -1,6 +1,6 @@
 #!/usr/bin/env bash
 # Gathers the Debian libraries that dama builds against, but that a GPU machine's image lacks, into
-# one prefix (default build-device-deps/, about 25 MB) for the `run` tool to carry there:
+# one prefix (default build-device-deps/, about 29 MB) for the `run` tool to carry there:
 # headers, shared libraries with the non-system libraries they load, their CMake package files
 # and pkg-config files (relocated to the prefix), pkgconf itself and GoogleTest.
 # scripts/device_check.sh builds all of dama against it and a CUDA libtorch.
