@@ -72,14 +72,15 @@ fi
 write_figures
 
 deps="$PWD/${DAMA_DEVICE_DEPS:-build-device-deps}"
+deps_lib="$deps/lib/x86_64-linux-gnu"
 full_dir="${DAMA_DEVICE_FULL_DIR:-build-device-full}"
 dama="$full_dir/apps/dama/dama"
 if has dama || has paper; then
-  export PATH="$deps/bin:$PATH" PKG_CONFIG_LIBDIR="$deps/lib/x86_64-linux-gnu/pkgconfig"
+  export PATH="$deps/bin:$PATH" PKG_CONFIG_LIBDIR="$deps_lib/pkgconfig"
 fi
 # Runs one of the programs built against the prefix, which load its libraries (and those load
 # more of them). Only these: the machine's own programs (cmake, python3) keep their libraries.
-with_deps() { LD_LIBRARY_PATH="$deps/lib/x86_64-linux-gnu${LD_LIBRARY_PATH:+:$LD_LIBRARY_PATH}" "$@"; }
+with_deps() { LD_LIBRARY_PATH="$deps_lib${LD_LIBRARY_PATH:+:$LD_LIBRARY_PATH}" "$@"; }
 if has dama; then
   torch_prefix="$(python3 -c 'import torch; print(torch.utils.cmake_prefix_path)' 2>> "$log")"
   say "device_check: torch $(python3 -c 'import torch; print(torch.__version__, "CUDA",
@@ -93,7 +94,7 @@ if has dama; then
     dama_status='"not run: no build-device-deps/ (scripts/device_deps.sh, then carry it)"'
   elif ! { cmake -S . -B "$full_dir" "${generator[@]}" -DCMAKE_BUILD_TYPE=Release \
              -DCMAKE_PREFIX_PATH="$deps;$torch_prefix" -DDAMA_BUILD_BENCH=OFF -DDAMA_PYTHON=OFF \
-             -DCMAKE_EXE_LINKER_FLAGS="-Wl,-rpath-link,$deps/lib/x86_64-linux-gnu" \
+             -DCMAKE_EXE_LINKER_FLAGS="-Wl,-rpath-link,$deps_lib" \
              -DCMAKE_CUDA_ARCHITECTURES="${DAMA_CUDA_ARCHITECTURES:-90}" \
              -DTORCH_CUDA_ARCH_LIST="$TORCH_CUDA_ARCH_LIST" &&
            cmake --build "$full_dir" -j "$(nproc)" \

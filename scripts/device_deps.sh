@@ -29,6 +29,10 @@ cp -r /usr/share/cmake/CLI11 /usr/share/cmake/nlohmann_json "$prefix/share/cmake
 sed -i '/find_package(draco/d' "$prefix/lib/$arch/cmake/assimp-5.2/assimpConfig.cmake"
 sed -i 's|^  INTERFACE_LINK_LIBRARIES .*$|  INTERFACE_LINK_LIBRARIES ""|' \
   "$prefix/lib/$arch/cmake/assimp-5.2/assimpTargets.cmake"
+if grep -q "draco" "$prefix/lib/$arch/cmake/assimp-5.2/"*.cmake; then
+  echo "device_deps: assimp's CMake package still names draco (another assimp version?)" >&2
+  exit 1
+fi
 cp "/usr/lib/$arch/"lib{gtest,gtest_main,gmock,gmock_main}.a "$prefix/lib/$arch/"
 
 # The libraries dama links, their link-time names, and what they load that is not glibc, the GCC
