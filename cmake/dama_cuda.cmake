@@ -29,16 +29,18 @@ elseif(NOT DAMA_CUDA STREQUAL "OFF")
   endif()
 endif()
 
-if(DAMA_HAVE_CUDA)
-  find_package(Threads REQUIRED)
-  # The CPU kernels on std::thread instead of libtorch's pool: the reference of the kernel check.
-  add_library(dama_raster_cpu_standalone STATIC ${PROJECT_SOURCE_DIR}/src/dama/render/cpu/raster_cpu.cpp)
-  target_include_directories(dama_raster_cpu_standalone PUBLIC ${PROJECT_SOURCE_DIR}/src)
-  target_compile_definitions(dama_raster_cpu_standalone PUBLIC DAMA_RASTER_STANDALONE)
-  target_link_libraries(dama_raster_cpu_standalone PUBLIC Threads::Threads)
-  # As the kernels: no contraction into FMA (the default of GCC on targets that have FMA).
-  target_compile_options(dama_raster_cpu_standalone PRIVATE -ffp-contract=off)
+# The CPU kernels on std::thread instead of libtorch's pool: the reference of the kernel checks
+# (test_cuda_kernels on a GPU, and on the host emulation of tests/cuda/emulation/).
+find_package(Threads REQUIRED)
+add_library(dama_raster_cpu_standalone STATIC EXCLUDE_FROM_ALL
+            ${PROJECT_SOURCE_DIR}/src/dama/render/cpu/raster_cpu.cpp)
+target_include_directories(dama_raster_cpu_standalone PUBLIC ${PROJECT_SOURCE_DIR}/src)
+target_compile_definitions(dama_raster_cpu_standalone PUBLIC DAMA_RASTER_STANDALONE)
+target_link_libraries(dama_raster_cpu_standalone PUBLIC Threads::Threads)
+# As the kernels: no contraction into FMA (the default of GCC on targets that have FMA).
+target_compile_options(dama_raster_cpu_standalone PRIVATE -ffp-contract=off)
 
+if(DAMA_HAVE_CUDA)
   add_library(dama_raster_cuda STATIC ${PROJECT_SOURCE_DIR}/src/dama/render/cuda/raster_cuda.cu)
   target_include_directories(dama_raster_cuda PUBLIC ${PROJECT_SOURCE_DIR}/src)
   # No FMA contraction: the per-pixel arithmetic then rounds as on the CPU (docs/rasterizer.md).

@@ -116,3 +116,28 @@ if(TARGET test_cuda_kernels)
   add_test(NAME cuda.kernels COMMAND test_cuda_kernels)
   set_tests_properties(cuda.kernels PROPERTIES SKIP_RETURN_CODE 77)
 endif()
+
+# The same check on the CUDA kernels' own sources compiled as C++ against a host emulation of the
+# CUDA runtime (tests/cuda/emulation/): their logic checked on every machine, GPU or not.
+if(CMAKE_SYSTEM_PROCESSOR MATCHES "x86_64|AMD64" AND NOT (DAMA_FUZZ OR DAMA_SANITIZE))
+  add_executable(test_cuda_kernels_emulated
+                 cuda/test_cuda_kernels.cpp cuda/emulation/emulation.cpp
+                 cuda/emulation/raster_cuda_emulated.cpp cuda/emulation/anchor_cuda_emulated.cpp)
+  # Its cuda_runtime.h and cub/cub.cuh before any CUDA toolkit's.
+  target_include_directories(test_cuda_kernels_emulated BEFORE PRIVATE
+                             ${CMAKE_CURRENT_SOURCE_DIR}/cuda/emulation ${CMAKE_CURRENT_SOURCE_DIR})
+  target_link_libraries(test_cuda_kernels_emulated PRIVATE dama_raster_cpu_standalone)
+  # As nvcc --fmad=false. CUDA's #pragma unroll means nothing to the host compiler, and the .cu
+  # files, included, read as headers whose types use their own anonymous namespaces.
+  target_compile_options(test_cuda_kernels_emulated PRIVATE -ffp-contract=off -Wno-unknown-pragmas
+                                                            -Wno-subobject-linkage)
+  add_test(NAME cuda.kernels_emulated COMMAND test_cuda_kernels_emulated)
+  # The emulation itself against CUDA's specified behaviour.
+  add_executable(test_cuda_emulation cuda/emulation/test_cuda_emulation.cpp cuda/emulation/emulation.cpp)
+  target_include_directories(test_cuda_emulation BEFORE PRIVATE ${CMAKE_CURRENT_SOURCE_DIR}/cuda/emulation
+                                                                ${PROJECT_SOURCE_DIR}/src)
+  target_link_libraries(test_cuda_emulation PRIVATE GTest::gtest_main)
+  gtest_discover_tests(test_cuda_emulation DISCOVERY_MODE PRE_TEST DISCOVERY_TIMEOUT 60)
+else()
+  message(STATUS "dama: the CUDA kernels' host emulation needs x86-64; cuda.kernels_emulated is not built")
+endif()

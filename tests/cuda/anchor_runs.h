@@ -29,7 +29,10 @@ inline AnchorProblem random_anchor_problem(int64_t n, bool lifted, bool positive
   auto unit_vector = [&](int k, std::vector<float>& out) {
     std::vector<double> v(k);
     double len = 0;
-    for (auto& x : v) len += (x = normal(rng)) * x;
+    for (auto& x : v) {
+      x = normal(rng);
+      len += x * x;
+    }
     for (double x : v) out.push_back(float(x / std::sqrt(len)));
   };
   const int64_t V = 200, F = 300;

@@ -5,6 +5,8 @@
 #include <stdexcept>
 #include <string>
 
+#include "dama/render/cuda/launch.h"
+
 namespace dama::model::cuda {
 namespace {
 
@@ -37,7 +39,8 @@ template <typename S>
 void anchor_forward(const kernels::AnchorInputs<S>& in, const kernels::AnchorOutputs<S>& out,
                     void* stream) {
   if (in.count == 0) return;
-  forward_kernel<S><<<blocks(in.count), kThreads, 0, static_cast<cudaStream_t>(stream)>>>(in, out);
+  launch_kernel(forward_kernel<S>, blocks(in.count), kThreads, static_cast<cudaStream_t>(stream),
+                in, out);
   check_launch("anchor_forward");
 }
 
@@ -45,8 +48,8 @@ template <typename S>
 void anchor_backward(const kernels::AnchorInputs<S>& in, const kernels::AnchorGradients<S>& grads,
                      void* stream) {
   if (in.count == 0) return;
-  backward_kernel<S>
-      <<<blocks(in.count), kThreads, 0, static_cast<cudaStream_t>(stream)>>>(in, grads);
+  launch_kernel(backward_kernel<S>, blocks(in.count), kThreads, static_cast<cudaStream_t>(stream),
+                in, grads);
   check_launch("anchor_backward");
 }
 

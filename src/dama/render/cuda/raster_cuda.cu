@@ -11,6 +11,7 @@
 
 #include "dama/render/cpu/pixel_math.h"
 #include "dama/render/cpu/splat_math.h"
+#include "dama/render/cuda/launch.h"
 
 namespace dama::render::cuda {
 namespace {
@@ -421,8 +422,8 @@ ForwardStatePtr forward(const cpu::SplatInputs<S>& in, const cpu::CameraParams& 
   DAMA_CUDA_CHECK(cudaMemsetAsync(visible.ptr, 0, sizeof(unsigned long long), stream));
   int64_t entries = 0;
   if (n > 0) {
-    project_kernel<S><<<blocks_for(n, 256), 256, 0, stream>>>(in, cam, projected,
-                                                              st->tiles_touched.ptr, visible.ptr);
+    launch_kernel(project_kernel<S>, blocks_for(n, 256), 256, stream, in, cam, projected,
+                  st->tiles_touched.ptr, visible.ptr);
     DAMA_CUDA_CHECK(cudaGetLastError());
     Buffer<int64_t> offsets(n, stream);
     size_t temp_bytes = 0;
@@ -441,8 +442,8 @@ ForwardStatePtr forward(const cpu::SplatInputs<S>& in, const cpu::CameraParams& 
       Buffer<unsigned long long> keys(entries, stream), keys_sorted(entries, stream);
       Buffer<int32_t> values(entries, stream);
       st->tile_splats = Buffer<int32_t>(entries, stream);
-      emit_keys_kernel<S><<<blocks_for(n, 256), 256, 0, stream>>>(
-          projected, st->tiles_touched.ptr, offsets.ptr, n, st->tiles_x, keys.ptr, values.ptr);
+      launch_kernel(emit_keys_kernel<S>, blocks_for(n, 256), 256, stream, projected,
+                    st->tiles_touched.ptr, offsets.ptr, n, st->tiles_x, keys.ptr, values.ptr);
       DAMA_CUDA_CHECK(cudaGetLastError());
       const int end_bit = key_bits(tiles);
       size_t sort_bytes = 0;
@@ -453,8 +454,8 @@ ForwardStatePtr forward(const cpu::SplatInputs<S>& in, const cpu::CameraParams& 
       DAMA_CUDA_CHECK(cub::DeviceRadixSort::SortPairs(
           sort_temp.ptr, sort_bytes, keys.ptr, keys_sorted.ptr, values.ptr, st->tile_splats.ptr,
           entries, 0, end_bit, stream));
-      tile_ranges_kernel<<<blocks_for(entries, 256), 256, 0, stream>>>(keys_sorted.ptr, entries,
-                                                                       st->ranges.ptr);
+      launch_kernel(tile_ranges_kernel, blocks_for(entries, 256), 256, stream, keys_sorted.ptr,
+                    entries, st->ranges.ptr);
       DAMA_CUDA_CHECK(cudaGetLastError());
     }
   }
@@ -463,11 +464,11 @@ ForwardStatePtr forward(const cpu::SplatInputs<S>& in, const cpu::CameraParams& 
   const S* features = in.features;
   const int32_t* splats = st->tile_splats.ptr;
   if (in.channels == 3) {
-    forward_kernel<S, 3><<<grid, block, 0, stream>>>(projected, features, 3, st->ranges.ptr, splats,
-                                                     cam.width, cam.height, out);
+    launch_kernel(forward_kernel<S, 3>, grid, block, stream, projected, features, 3, st->ranges.ptr,
+                  splats, cam.width, cam.height, out);
   } else {
-    forward_kernel<S, 0><<<grid, block, 0, stream>>>(
-        projected, features, in.channels, st->ranges.ptr, splats, cam.width, cam.height, out);
+    launch_kernel(forward_kernel<S, 0>, grid, block, stream, projected, features, in.channels,
+                  st->ranges.ptr, splats, cam.width, cam.height, out);
   }
   DAMA_CUDA_CHECK(cudaGetLastError());
   unsigned long long visible_count = 0;
@@ -501,17 +502,17 @@ void backward(const ForwardState& st, const cpu::SplatInputs<S>& in, const cpu::
   const auto* projected = reinterpret_cast<const ProjectedSplat<S>*>(st.projected.ptr);
   const dim3 grid(st.tiles_x, st.tiles_y), block(kTileSize, kTileSize);
   if (in.channels == 3) {
-    backward_kernel<S, 3><<<grid, block, 0, stream>>>(projected, in.features, 3, st.ranges.ptr,
-                                                      st.tile_splats.ptr, cam.width, cam.height,
-                                                      final_T, last, cot, slots.ptr);
+    launch_kernel(backward_kernel<S, 3>, grid, block, stream, projected, in.features, 3,
+                  st.ranges.ptr, st.tile_splats.ptr, cam.width, cam.height, final_T, last, cot,
+                  slots.ptr);
   } else {
-    backward_kernel<S, 0><<<grid, block, 0, stream>>>(projected, in.features, in.channels,
-                                                      st.ranges.ptr, st.tile_splats.ptr, cam.width,
-                                                      cam.height, final_T, last, cot, slots.ptr);
+    launch_kernel(backward_kernel<S, 0>, grid, block, stream, projected, in.features, in.channels,
+                  st.ranges.ptr, st.tile_splats.ptr, cam.width, cam.height, final_T, last, cot,
+                  slots.ptr);
   }
   DAMA_CUDA_CHECK(cudaGetLastError());
-  splat_backward_kernel<S><<<blocks_for(n, 128), 128, 0, stream>>>(
-      in, cam, projected, st.tiles_touched.ptr, slots.ptr, grads);
+  launch_kernel(splat_backward_kernel<S>, blocks_for(n, 128), 128, stream, in, cam, projected,
+                st.tiles_touched.ptr, slots.ptr, grads);
   DAMA_CUDA_CHECK(cudaGetLastError());
   DAMA_CUDA_CHECK(cudaStreamSynchronize(stream));
 }
