@@ -27,6 +27,9 @@
 
 #define DAMA_CUDA_EMULATION 1
 
+// CUDA's own names, reserved identifiers to the host compiler.
+// NOLINTBEGIN(bugprone-reserved-identifier)
+
 #define __global__
 #define __device__
 #define __host__
@@ -167,6 +170,8 @@ inline float __int_as_float(int bits) {
   std::memcpy(&x, &bits, sizeof x);
   return x;
 }
+
+// NOLINTEND(bugprone-reserved-identifier)
 
 namespace dama {
 

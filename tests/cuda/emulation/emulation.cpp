@@ -48,7 +48,7 @@ namespace {
 
 constexpr int kWarp = 32;
 constexpr int kMaxThreads = 1024;
-constexpr size_t kStackBytes = 256 * 1024;  // the kernels keep whole slots in locals
+constexpr size_t kStackBytes = size_t{256} << 10;  // the kernels keep whole slots in locals
 
 // ---- device memory -----------------------------------------------------------------------------
 
@@ -104,7 +104,8 @@ Launch running;
 // A fresh stack whose first switch "returns" into fiber_main with the ABI's alignment.
 void reset(Fiber& f) {
   if (!f.stack) f.stack.reset(new char[kStackBytes]);
-  auto top = reinterpret_cast<uintptr_t>(f.stack.get() + kStackBytes) & ~uintptr_t{15};
+  char* top = f.stack.get() + kStackBytes;
+  top -= reinterpret_cast<uintptr_t>(top) % 16;
   auto* frame = reinterpret_cast<void**>(top);
   *--frame = nullptr;                               // fiber_main's own return address
   *--frame = reinterpret_cast<void*>(&fiber_main);  // where the switch returns

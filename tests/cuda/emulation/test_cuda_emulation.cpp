@@ -86,7 +86,7 @@ __global__ void divergent_warp_kernel(int* out) {
 __global__ void empty_kernel() {}
 
 TEST(CudaEmulation, ShuffleDownTakesTheLaneDeltaAboveOrKeepsItsOwn) {
-  double* out = device_copy(std::vector<double>(2 * 64, NAN));
+  double* out = device_copy(std::vector<double>(128, NAN));
   for (int delta : {1, 5, 16, 31}) {
     launch_kernel(shuffle_kernel, 2, 64, nullptr, delta, out);
     ASSERT_EQ(cudaGetLastError(), cudaSuccess);
@@ -122,11 +122,12 @@ TEST(CudaEmulation, AnyIsPerWarpOverA2DBlock) {
 
 TEST(CudaEmulation, BarrierCountsTheLiveThreadsAndOrdersSharedMemory) {
   const int live = 200;
-  int* counts = device_copy(std::vector<int>(3 * 256, -1));
-  int* reversed = device_copy(std::vector<int>(3 * 256, -1));
+  const size_t threads = 3 * size_t{256};
+  int* counts = device_copy(std::vector<int>(threads, -1));
+  int* reversed = device_copy(std::vector<int>(threads, -1));
   launch_kernel(barrier_kernel, 3, 256, nullptr, live, counts, reversed);
   ASSERT_EQ(cudaGetLastError(), cudaSuccess);
-  const std::vector<int> c = host_copy(counts, 3 * 256), r = host_copy(reversed, 3 * 256);
+  const std::vector<int> c = host_copy(counts, threads), r = host_copy(reversed, threads);
   for (int b = 0; b < 3; ++b) {
     for (int t = 0; t < 256; ++t) {
       EXPECT_EQ(c[b * 256 + t], t < live ? 67 : -1);  // 0, 3, …, 198

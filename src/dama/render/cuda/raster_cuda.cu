@@ -81,7 +81,7 @@ __global__ void project_kernel(cpu::SplatInputs<S> in, CameraParams cam,
       cpu::project_splat(g, cpu::drawn_opacity(g, in.opacities[i], cam), cam, &p)) {
     int tx0, ty0, tx1, ty1;
     tile_rect(p.rect, &tx0, &ty0, &tx1, &ty1);
-    touched = (tx1 - tx0 + 1) * (ty1 - ty0 + 1);
+    touched = int64_t{tx1 - tx0 + 1} * (ty1 - ty0 + 1);
     projected[i] = p;
     atomicAdd(visible_count, 1ull);
   }
@@ -130,7 +130,7 @@ __global__ void __launch_bounds__(kBlock)
                    cpu::ForwardOutputs<S> out) {
   constexpr int kAcc = kFixed > 0 ? kFixed : kMaxChannels;
   const int C = kFixed > 0 ? kFixed : channels;
-  const int tile = blockIdx.y * gridDim.x + blockIdx.x;
+  const int64_t tile = blockIdx.y * static_cast<int64_t>(gridDim.x) + blockIdx.x;
   const int tid = threadIdx.y * kTileSize + threadIdx.x;
   const int col = blockIdx.x * kTileSize + threadIdx.x;
   const int row = blockIdx.y * kTileSize + threadIdx.y;
@@ -190,7 +190,7 @@ __global__ void __launch_bounds__(kBlock)
   constexpr int kSlot = Slot::size(kAcc);
   const int C = kFixed > 0 ? kFixed : channels;
   const int G = Slot::size(C);
-  const int tile = blockIdx.y * gridDim.x + blockIdx.x;
+  const int64_t tile = blockIdx.y * static_cast<int64_t>(gridDim.x) + blockIdx.x;
   const int tid = threadIdx.y * kTileSize + threadIdx.x;
   const int lane = tid % 32;
   const int col = blockIdx.x * kTileSize + threadIdx.x;
