@@ -55,7 +55,7 @@ int main(int argc, char** argv) {
     const Scene scene = body_scene(count);
     const CameraParams cam = look_at({0.4, 1.0, 2.0}, {0, 0.9, 0}, 50, res, res);
     const Cotangents cot = random_cotangents(cam, scene.channels, 5);
-    DeviceRun d(scene, cam, cot);
+    DeviceRun<float> d(scene, cam, cot);
     std::vector<double> forward_ms, total_ms;
     dama::render::cuda::ForwardStats stats;
     for (int it = 0; it < 35; ++it) {

@@ -1,9 +1,9 @@
-// The CUDA rasterizer kernels against the CPU kernels on the rasterizer's test scenes (and the
-// anchored-to-world kernels against their CPU loop on random problems): forward
-// features, alpha, depth and normals within 1e-5, every gradient within 1e-4, both relative to
-// the largest magnitude of the CPU array, and every element within 1e-3 of itself plus 1e-6 of
-// that magnitude; equal visible splats, (tile, splat) pairs and last contributors. The outputs
-// start as NaN, so an element the kernels do not write fails. Plain C++ without libtorch or
+// The CUDA rasterizer kernels against the CPU kernels on the rasterizer's test scenes, in float32
+// and (three of them) float64 (and the anchored-to-world kernels against their CPU loop on
+// random problems): forward features, alpha, depth and normals within 1e-5, every gradient
+// within 1e-4, both relative to the largest magnitude of the CPU array, and every element within
+// 1e-3 of itself plus 1e-6 of that magnitude; equal visible splats, (tile, splat) pairs and last
+// contributors. The outputs start as NaN, so an element the kernels do not write fails. Plain C++ without libtorch or
 // GoogleTest, so that it builds on a GPU machine with only a compiler and nvcc.
 //   test_cuda_kernels [--json FILE]
 // Exit 0: every case passed; 1: a case failed; 77: no usable GPU (CTest's skip code).
@@ -31,6 +31,7 @@ struct Case {
   std::string name;
   Scene scene;
   CameraParams cam;
+  bool float64 = false;  // the kernels' double instantiations (libtorch's float64 tensors)
 };
 
 std::vector<Case> cases() {
@@ -78,6 +79,12 @@ std::vector<Case> cases() {
     aa.name += ", anti-aliased";
     aa.cam.antialias_variance = 3.0 / 8;
     out.push_back(aa);
+  }
+  for (size_t k : {size_t{0}, size_t{2}, out.size() - 1}) {
+    Case f64 = out[k];
+    f64.name += ", float64";
+    f64.float64 = true;
+    out.push_back(f64);
   }
   return out;
 }
@@ -200,10 +207,12 @@ int main(int argc, char** argv) {
   int index = 0;
   for (const Case& c : cases()) {
     const Cotangents cot = random_cotangents(c.cam, c.scene.channels, 99 + index);
-    const Run ref = run_cpu(c.scene, c.cam, cot);
+    const Run ref = c.float64 ? run_cpu<double>(c.scene, c.cam, cot) : run_cpu(c.scene, c.cam, cot);
     if (index) json += ", ";
     try {
-      all_ok = check_case(c, run_cuda(c.scene, c.cam, cot), ref, json) && all_ok;
+      const Run got =
+          c.float64 ? run_cuda<double>(c.scene, c.cam, cot) : run_cuda(c.scene, c.cam, cot);
+      all_ok = check_case(c, got, ref, json) && all_ok;
     } catch (const std::exception& e) {
       std::printf("%-40s FAILED: %s\n", c.name.c_str(), e.what());
       json += "{\"name\": \"" + c.name + "\", \"passed\": false}";
