@@ -119,7 +119,8 @@ endif()
 
 # The same check on the CUDA kernels' own sources compiled as C++ against a host emulation of the
 # CUDA runtime (tests/cuda/emulation/): their logic checked on every machine, GPU or not.
-if(CMAKE_SYSTEM_PROCESSOR MATCHES "x86_64|AMD64" AND NOT (DAMA_FUZZ OR DAMA_SANITIZE))
+# In the sanitizer build too: AddressSanitizer then catches a kernel reading past a buffer.
+if(CMAKE_SYSTEM_PROCESSOR MATCHES "x86_64|AMD64" AND NOT DAMA_FUZZ)
   add_executable(test_cuda_kernels_emulated
                  cuda/test_cuda_kernels.cpp cuda/emulation/emulation.cpp
                  cuda/emulation/raster_cuda_emulated.cpp cuda/emulation/anchor_cuda_emulated.cpp)

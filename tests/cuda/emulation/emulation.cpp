@@ -15,6 +15,13 @@
 #error "the CUDA emulation switches fibers with x86-64 code"
 #endif
 
+#if defined(__SANITIZE_ADDRESS__)
+#include <sanitizer/asan_interface.h>
+#define DAMA_UNPOISON(p, n) ASAN_UNPOISON_MEMORY_REGION((p), (n))
+#else
+#define DAMA_UNPOISON(p, n) static_cast<void>(0)
+#endif
+
 // Saves the callee-saved registers and the stack pointer into *save_sp, loads load_sp and
 // returns into the fiber saved there (x86-64 System V).
 extern "C" void dama_emulation_switch(void** save_sp, void* load_sp);
@@ -104,6 +111,8 @@ Launch running;
 // A fresh stack whose first switch "returns" into fiber_main with the ABI's alignment.
 void reset(Fiber& f) {
   if (!f.stack) f.stack.reset(new char[kStackBytes]);
+  // Frames of a fiber abandoned mid-kernel (a launch that failed) leave their red zones behind.
+  DAMA_UNPOISON(f.stack.get(), kStackBytes);
   char* top = f.stack.get() + kStackBytes;
   top -= reinterpret_cast<uintptr_t>(top) % 16;
   auto* frame = reinterpret_cast<void**>(top);
@@ -334,8 +343,10 @@ cudaError_t cudaMemPoolSetAttribute(cudaMemPool_t, cudaMemPoolAttr, void* value)
 cudaError_t cudaMalloc(void** p, size_t bytes) {
   *p = nullptr;
   if (bytes == 0) return cudaSuccess;
-  char* memory = static_cast<char*>(std::aligned_alloc(256, (bytes + 255) / 256 * 256));
-  if (!memory) return record(cudaErrorMemoryAllocation);
+  // Exactly `bytes`: under AddressSanitizer a kernel reading one element past a buffer is caught.
+  void* block = nullptr;
+  if (posix_memalign(&block, 256, bytes) != 0) return record(cudaErrorMemoryAllocation);
+  char* memory = static_cast<char*>(block);
   std::memset(memory, 0xff, bytes);
   std::lock_guard<std::mutex> lock(dama::cuda_emulation::memory_mutex);
   dama::cuda_emulation::allocations[memory] = bytes;
