@@ -58,7 +58,7 @@ std::vector<Case> cases() {
   tiny.edge_on = 0.3;
   tiny.seed = 4;
   add_random("sub-pixel and edge-on splats, 96x96", tiny, 96, 96);
-  for (int channels : {1, 7, 32}) {
+  for (int channels : {1, 4, 7, 10, 32}) {
     RandomSpec c;
     c.channels = channels;
     c.seed = 10 + channels;

@@ -8,6 +8,7 @@
 
 #include <stdexcept>
 #include <string>
+#include <type_traits>
 
 #include "dama/render/cpu/pixel_math.h"
 #include "dama/render/cpu/splat_math.h"
@@ -122,7 +123,8 @@ __global__ void tile_ranges_kernel(const unsigned long long* keys, int64_t entri
   }
 }
 
-// kFixed > 0: exactly that many channels (unrolled, in registers); 0: `channels` ≤ kMaxChannels.
+// kFixed > 0: exactly that many channels (unrolled, in registers); 0: `channels` ≤ kMaxChannels
+// (accumulators indexed at run time: the backward's go to local memory).
 template <typename S, int kFixed>
 __global__ void __launch_bounds__(kBlock)
     forward_kernel(const ProjectedSplat<S>* projected, const S* features, int channels,
@@ -303,6 +305,25 @@ void keep_pool_memory() {
   DAMA_CUDA_CHECK(cudaMemPoolSetAttribute(pool, cudaMemPoolAttrReleaseThreshold, &threshold));
 }
 
+// Calls launch(std::integral_constant<int, kFixed>) with the kernels' channel count: the widths
+// of dama's loops have kernels of their own (RGB 3; a stage-3 layer's RGB + ownership 4; stage 1's
+// label logits 7; the joint step's RGB + labels 10), any other width the general kernel (0).
+template <typename Launch>
+void with_channel_kernel(int channels, Launch&& launch) {
+  switch (channels) {
+    case 3:
+      return launch(std::integral_constant<int, 3>());
+    case 4:
+      return launch(std::integral_constant<int, 4>());
+    case 7:
+      return launch(std::integral_constant<int, 7>());
+    case 10:
+      return launch(std::integral_constant<int, 10>());
+    default:
+      return launch(std::integral_constant<int, 0>());
+  }
+}
+
 int blocks_for(int64_t n, int threads) {
   return static_cast<int>((n + threads - 1) / threads);
 }
@@ -463,13 +484,10 @@ ForwardStatePtr forward(const cpu::SplatInputs<S>& in, const cpu::CameraParams& 
   const dim3 grid(st->tiles_x, st->tiles_y), block(kTileSize, kTileSize);
   const S* features = in.features;
   const int32_t* splats = st->tile_splats.ptr;
-  if (in.channels == 3) {
-    launch_kernel(forward_kernel<S, 3>, grid, block, stream, projected, features, 3, st->ranges.ptr,
-                  splats, cam.width, cam.height, out);
-  } else {
-    launch_kernel(forward_kernel<S, 0>, grid, block, stream, projected, features, in.channels,
-                  st->ranges.ptr, splats, cam.width, cam.height, out);
-  }
+  with_channel_kernel(in.channels, [&](auto fixed) {
+    launch_kernel(forward_kernel<S, decltype(fixed)::value>, grid, block, stream, projected,
+                  features, in.channels, st->ranges.ptr, splats, cam.width, cam.height, out);
+  });
   DAMA_CUDA_CHECK(cudaGetLastError());
   unsigned long long visible_count = 0;
   if (stats) {
@@ -501,15 +519,11 @@ void backward(const ForwardState& st, const cpu::SplatInputs<S>& in, const cpu::
   DAMA_CUDA_CHECK(cudaMemsetAsync(slots.ptr, 0, n * G * sizeof(double), stream));
   const auto* projected = reinterpret_cast<const ProjectedSplat<S>*>(st.projected.ptr);
   const dim3 grid(st.tiles_x, st.tiles_y), block(kTileSize, kTileSize);
-  if (in.channels == 3) {
-    launch_kernel(backward_kernel<S, 3>, grid, block, stream, projected, in.features, 3,
-                  st.ranges.ptr, st.tile_splats.ptr, cam.width, cam.height, final_T, last, cot,
-                  slots.ptr);
-  } else {
-    launch_kernel(backward_kernel<S, 0>, grid, block, stream, projected, in.features, in.channels,
-                  st.ranges.ptr, st.tile_splats.ptr, cam.width, cam.height, final_T, last, cot,
-                  slots.ptr);
-  }
+  with_channel_kernel(in.channels, [&](auto fixed) {
+    launch_kernel(backward_kernel<S, decltype(fixed)::value>, grid, block, stream, projected,
+                  in.features, in.channels, st.ranges.ptr, st.tile_splats.ptr, cam.width,
+                  cam.height, final_T, last, cot, slots.ptr);
+  });
   DAMA_CUDA_CHECK(cudaGetLastError());
   launch_kernel(splat_backward_kernel<S>, blocks_for(n, 128), 128, stream, in, cam, projected,
                 st.tiles_touched.ptr, slots.ptr, grads);
