@@ -40,6 +40,28 @@ struct Run {
   int64_t visible = 0, entries = 0;
 };
 
+inline void size_outputs(Run& r, const Scene& s, const CameraParams& cam) {
+  const size_t P = static_cast<size_t>(cam.width) * cam.height;
+  r.features.resize(P * s.channels);
+  r.alpha.resize(P);
+  r.depth.resize(P);
+  r.normals.resize(P * 3);
+  r.median.resize(P);
+  r.final_T.resize(P);
+  r.last.resize(P);
+  const size_t n = static_cast<size_t>(s.count());
+  r.d_means.assign(n * 3, 0.f);
+  r.d_quats.assign(n * 4, 0.f);
+  r.d_scales.assign(n * 2, 0.f);
+  r.d_opacities.assign(n, 0.f);
+  r.d_features.assign(n * s.channels, 0.f);
+}
+
+inline cpu::SplatInputs<float> inputs_of(const Scene& s) {
+  return {s.means.data(),    s.quats.data(), s.scales.data(), s.opacities.data(),
+          s.features.data(), s.count(),      s.channels};
+}
+
 template <typename S>
 std::vector<S> converted(const std::vector<float>& v) {
   return std::vector<S>(v.begin(), v.end());
