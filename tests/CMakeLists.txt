@@ -133,6 +133,7 @@ if(CMAKE_SYSTEM_PROCESSOR MATCHES "x86_64|AMD64" AND NOT DAMA_FUZZ)
   target_compile_options(test_cuda_kernels_emulated PRIVATE -ffp-contract=off -Wno-unknown-pragmas
                                                             -Wno-subobject-linkage)
   add_test(NAME cuda.kernels_emulated COMMAND test_cuda_kernels_emulated)
+  set_tests_properties(cuda.kernels_emulated PROPERTIES COST 100)  # ~35 s: started early
   # The emulation itself against CUDA's specified behaviour.
   add_executable(test_cuda_emulation cuda/emulation/test_cuda_emulation.cpp cuda/emulation/emulation.cpp)
   target_include_directories(test_cuda_emulation BEFORE PRIVATE ${CMAKE_CURRENT_SOURCE_DIR}/cuda/emulation
