@@ -3,7 +3,7 @@
 # PyTorch (a CUDA libtorch), in up to three phases:
 #   kernels  the CUDA rasterizer kernels, the standalone CPU kernels they are compared with,
 #            test_cuda_kernels and bench_cuda_rasterizer (DAMA_KERNELS_ONLY=ON, no libtorch):
-#            the comparison and the benchmark
+#            the comparison (its scenes and the benchmark's 1024² body) and the benchmark
 #   dama     all of dama against PyTorch's libtorch and the Debian libraries that
 #            scripts/device_deps.sh gathered into build-device-deps/ (carry it there), then the
 #            tests that compare CUDA with the CPU (the *Cuda* tests of the rasterizer, the
@@ -64,7 +64,7 @@ if has kernels; then
     exit 2
   fi
   say "device_check: kernels built in $(($(date +%s) - start)) s"
-  "$build_dir/test_cuda_kernels" --json "$out/kernels.json" 2>&1 | tee -a "$log"
+  "$build_dir/test_cuda_kernels" --json "$out/kernels.json" --body 1024:200000 2>&1 | tee -a "$log"
   kernels_status=${PIPESTATUS[0]}
   exit_status=$kernels_status
   "$build_dir/bench_cuda_rasterizer" --json "$out/bench.json" 2>&1 | tee -a "$log"

@@ -135,10 +135,13 @@ if(CMAKE_SYSTEM_PROCESSOR MATCHES "x86_64|AMD64" AND NOT DAMA_FUZZ)
   add_test(NAME cuda.kernels_emulated COMMAND test_cuda_kernels_emulated)
   set_tests_properties(cuda.kernels_emulated PROPERTIES COST 100)  # ~35 s: started early
   # The emulation itself against CUDA's specified behaviour.
-  add_executable(test_cuda_emulation cuda/emulation/test_cuda_emulation.cpp cuda/emulation/emulation.cpp)
+  add_executable(test_cuda_emulation cuda/emulation/test_cuda_emulation.cpp
+                 cuda/emulation/emulation.cpp cuda/emulation/raster_cuda_emulated.cpp)
   target_include_directories(test_cuda_emulation BEFORE PRIVATE ${CMAKE_CURRENT_SOURCE_DIR}/cuda/emulation
                                                                 ${PROJECT_SOURCE_DIR}/src)
   target_link_libraries(test_cuda_emulation PRIVATE GTest::gtest_main)
+  target_compile_options(test_cuda_emulation PRIVATE -ffp-contract=off -Wno-unknown-pragmas
+                                                     -Wno-subobject-linkage)
   gtest_discover_tests(test_cuda_emulation DISCOVERY_MODE PRE_TEST DISCOVERY_TIMEOUT 60)
 else()
   message(STATUS "dama: the CUDA kernels' host emulation needs x86-64; cuda.kernels_emulated is not built")

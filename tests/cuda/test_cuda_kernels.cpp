@@ -3,9 +3,10 @@
 // random problems): forward features, alpha, depth and normals within 1e-5, every gradient
 // within 1e-4, both relative to the largest magnitude of the CPU array, and every element within
 // 1e-3 of itself plus 1e-6 of that magnitude; equal visible splats, (tile, splat) pairs and last
-// contributors. The outputs start as NaN, so an element the kernels do not write fails. Plain C++ without libtorch or
-// GoogleTest, so that it builds on a GPU machine with only a compiler and nvcc.
-//   test_cuda_kernels [--json FILE]
+// contributors. The outputs start as NaN, so an element the kernels do not write fails. Plain C++
+// without libtorch or GoogleTest, so that it builds on a GPU machine with only a compiler and nvcc.
+//   test_cuda_kernels [--json FILE] [--body RES:SURFELS ...]   (--body: one more case, the opaque
+//   body of that many surfels at RES², as the benchmark's scenes)
 // Exit 0: every case passed; 1: a case failed; 77: no usable GPU (CTest's skip code).
 #include <algorithm>
 #include <cmath>
@@ -193,8 +194,23 @@ bool check_anchor_case(const std::string& name, const AnchorProblem& p, std::str
 
 int main(int argc, char** argv) {
   std::string json_path;
+  std::vector<Case> all = cases();
   for (int i = 1; i < argc; ++i) {
-    if (std::strcmp(argv[i], "--json") == 0 && i + 1 < argc) json_path = argv[++i];
+    int res = 0, count = 0;
+    if (std::strcmp(argv[i], "--json") == 0 && i + 1 < argc) {
+      json_path = argv[++i];
+    } else if (std::strcmp(argv[i], "--body") == 0 && i + 1 < argc &&
+               std::sscanf(argv[i + 1], "%d:%d", &res, &count) == 2 && res > 0 && count > 0) {
+      ++i;
+      all.push_back({"opaque body, " + std::to_string(count) + " surfels, " + std::to_string(res) +
+                         "x" + std::to_string(res),
+                     body_scene(count), look_at({0.4, 1.0, 2.0}, {0, 0.9, 0}, 50, res, res)});
+    } else {
+      std::fprintf(stderr,
+                   "test_cuda_kernels: unknown argument '%s' (--json FILE, --body RES:SURFELS)\n",
+                   argv[i]);
+      return 2;
+    }
   }
   std::string why;
   if (!dama::render::cuda::device_available(&why)) {
@@ -205,7 +221,7 @@ int main(int argc, char** argv) {
   bool all_ok = true;
   std::string json = "{\"device\": \"" + dama::render::cuda::device_name() + "\", \"cases\": [";
   int index = 0;
-  for (const Case& c : cases()) {
+  for (const Case& c : all) {
     const Cotangents cot = random_cotangents(c.cam, c.scene.channels, 99 + index);
     const Run ref = c.float64 ? run_cpu<double>(c.scene, c.cam, cot) : run_cpu(c.scene, c.cam, cot);
     if (index) json += ", ";

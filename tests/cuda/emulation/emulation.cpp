@@ -330,14 +330,31 @@ cudaError_t cudaGetDeviceProperties(cudaDeviceProp* p, int device) {
   return cudaSuccess;
 }
 
+struct CUmemPoolHandle_st {
+  uint64_t release_threshold = 0;  // CUDA's default: freed memory goes back at each sync
+};
+static CUmemPoolHandle_st default_pool;
+
 cudaError_t cudaDeviceGetDefaultMemPool(cudaMemPool_t* pool, int device) {
   if (device != 0) return record(cudaErrorInvalidValue);
-  *pool = nullptr;
+  *pool = &default_pool;
   return cudaSuccess;
 }
 
-cudaError_t cudaMemPoolSetAttribute(cudaMemPool_t, cudaMemPoolAttr, void* value) {
-  return value ? cudaSuccess : record(cudaErrorInvalidValue);
+cudaError_t cudaMemPoolSetAttribute(cudaMemPool_t pool, cudaMemPoolAttr attr, void* value) {
+  if (pool != &default_pool || attr != cudaMemPoolAttrReleaseThreshold || !value) {
+    return record(cudaErrorInvalidValue);
+  }
+  std::memcpy(&pool->release_threshold, value, sizeof(uint64_t));
+  return cudaSuccess;
+}
+
+cudaError_t cudaMemPoolGetAttribute(cudaMemPool_t pool, cudaMemPoolAttr attr, void* value) {
+  if (pool != &default_pool || attr != cudaMemPoolAttrReleaseThreshold || !value) {
+    return record(cudaErrorInvalidValue);
+  }
+  std::memcpy(value, &pool->release_threshold, sizeof(uint64_t));
+  return cudaSuccess;
 }
 
 cudaError_t cudaMalloc(void** p, size_t bytes) {

@@ -10,6 +10,7 @@
 
 #include "cuda_runtime.h"
 #include "dama/render/cuda/launch.h"
+#include "dama/render/cuda/raster_cuda.h"
 
 namespace {
 
@@ -211,6 +212,47 @@ TEST(CudaEmulation, CubScanAndStableRadixSortOverTheGivenBits) {
   EXPECT_EQ(host_copy(v_out, 6), (std::vector<int32_t>{2, 3, 4, 1, 5, 0}));
   EXPECT_EQ(host_copy(k_out, 6)[0], 0x215u);
   for (void* p : std::vector<void*>{in, out, temp, k_in, k_out, v_in, v_out}) cudaFree(p);
+}
+
+// The rasterizer's buffers come from the stream-ordered pool, and every frame synchronises: with
+// CUDA's default threshold the pool would hand its memory back to the driver at each frame.
+TEST(CudaRasterizerOnEmulation, KeepsItsPoolMemoryFromTheFirstFrame) {
+  cudaMemPool_t pool = nullptr;
+  ASSERT_EQ(cudaDeviceGetDefaultMemPool(&pool, 0), cudaSuccess);
+  uint64_t threshold = 1;
+  ASSERT_EQ(cudaMemPoolGetAttribute(pool, cudaMemPoolAttrReleaseThreshold, &threshold),
+            cudaSuccess);
+  ASSERT_EQ(threshold, 0u);  // as CUDA starts, and nothing here has asked for more yet
+
+  namespace cpu = dama::render::cpu;
+  float* means = device_copy(std::vector<float>{0, 0, 2});
+  float* quats = device_copy(std::vector<float>{1, 0, 0, 0});
+  float* scales = device_copy(std::vector<float>{0.5f, 0.5f});
+  float* opacities = device_copy(std::vector<float>{0.5f});
+  float* colours = device_copy(std::vector<float>{1, 0.5f, 0.25f});
+  const int side = 8, pixels = side * side;
+  std::vector<float*> outputs;
+  for (int n : {3 * pixels, pixels, pixels, 3 * pixels, pixels, pixels}) {
+    outputs.push_back(device_copy(std::vector<float>(n, 0.f)));
+  }
+  int32_t* last = device_copy(std::vector<int32_t>(pixels, 0));
+  cpu::CameraParams cam{};
+  const double K[9] = {8, 0, 4, 0, 8, 4, 0, 0, 1}, R[9] = {1, 0, 0, 0, 1, 0, 0, 0, 1};
+  std::copy(K, K + 9, cam.K);
+  std::copy(R, R + 9, cam.R);
+  cam.width = cam.height = side;
+  cam.near_plane = 0.01;
+  cam.far_plane = 100;
+  const auto state = dama::render::cuda::forward<float>(
+      {means, quats, scales, opacities, colours, 1, 3}, cam,
+      {outputs[0], outputs[1], outputs[2], outputs[3], outputs[4], outputs[5], last});
+  ASSERT_EQ(cudaMemPoolGetAttribute(pool, cudaMemPoolAttrReleaseThreshold, &threshold),
+            cudaSuccess);
+  EXPECT_EQ(threshold, UINT64_MAX);
+  EXPECT_GT(host_copy(outputs[1], pixels)[4 * side + 4], 0.4f);  // the splat drawn at the centre
+  for (float* p : outputs) cudaFree(p);
+  for (float* p : {means, quats, scales, opacities, colours}) cudaFree(p);
+  cudaFree(last);
 }
 
 }  // namespace

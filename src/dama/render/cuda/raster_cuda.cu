@@ -6,9 +6,11 @@
 
 #include <cub/cub.cuh>
 
+#include <mutex>
 #include <stdexcept>
 #include <string>
 #include <type_traits>
+#include <vector>
 
 #include "dama/render/cpu/pixel_math.h"
 #include "dama/render/cpu/splat_math.h"
@@ -294,15 +296,22 @@ __global__ void splat_backward_kernel(cpu::SplatInputs<S> in, CameraParams cam,
   for (int j = 0; j < C; ++j) grads.features[i * C + j] = static_cast<S>(sum[Slot::kFeatures + j]);
 }
 
-// The stream-ordered pool keeps what is freed (its default threshold 0 hands it back to the
-// driver at every synchronisation), so that the frames after the first allocate nothing new.
+// Once per device, before its first frame: the stream-ordered pool keeps what is freed (its
+// default threshold 0 hands it back to the driver at every synchronisation, and every frame
+// synchronises), so that the frames after the first allocate nothing new.
 void keep_pool_memory() {
+  static std::mutex mutex;
+  static std::vector<bool> kept;  // per device index
   int device = 0;
   DAMA_CUDA_CHECK(cudaGetDevice(&device));
+  const std::lock_guard<std::mutex> lock(mutex);
+  if (device < static_cast<int>(kept.size()) && kept[device]) return;
   cudaMemPool_t pool;
   DAMA_CUDA_CHECK(cudaDeviceGetDefaultMemPool(&pool, device));
   uint64_t threshold = UINT64_MAX;
   DAMA_CUDA_CHECK(cudaMemPoolSetAttribute(pool, cudaMemPoolAttrReleaseThreshold, &threshold));
+  if (device >= static_cast<int>(kept.size())) kept.resize(device + 1);
+  kept[device] = true;
 }
 
 // Calls launch(std::integral_constant<int, kFixed>) with the kernels' channel count: the widths
@@ -423,6 +432,7 @@ ForwardStatePtr forward(const cpu::SplatInputs<S>& in, const cpu::CameraParams& 
   if (out.tile_evaluations) {
     throw std::runtime_error("CUDA rasterizer: tile evaluations are not counted on the GPU");
   }
+  keep_pool_memory();
   const cudaStream_t stream = as_stream(stream_);
   ForwardStatePtr st(new ForwardState);
   const int64_t n = in.count;
