@@ -12,17 +12,22 @@
 #   paper    a synthetic subject at 1024² (dama synth, into build-device-work/) and a timed
 #            `paper`-preset reconstruction of it with --device cuda (limit DAMA_DEVICE_PAPER_SECONDS,
 #            default 420, and no later than the budget allows), then dama eval --device cuda
+#   smoke    the device paths the paper phase leaves out, each once on a 96² subject with the
+#            `test` preset and --device cuda: the joint step with a moving body, a resumed run,
+#            eval, animate and the 2DGS baseline (about a minute; after the paper phase only when
+#            60 s of the budget are left)
 # within a budget of DAMA_DEVICE_BUDGET_SECONDS (default 560) from its start: a phase that cannot
 # finish in what is left is not started (the paper phase needs 150 s), and writes
 #   $OUT/device_check.log    everything printed, as it is printed
 #   $OUT/device_check.json   {"kernels": <test_cuda_kernels --json>, "bench": <bench_cuda_rasterizer --json>,
 #                             "kernels_exit_status", "dama": <phase status>, "paper": <phase status,
-#                             seconds, summary (stage seconds), metrics>}, rewritten after each phase
+#                             seconds, summary (stage seconds), metrics>, "smoke": <each step's exit
+#                             status and seconds>}, rewritten after each phase
 #   $OUT/paper_progress.log  the reconstruction's progress lines (stage, iteration, rate, ETA)
 #   $OUT/paper_summary.json, $OUT/paper_metrics.json
 # Exit status: that of the kernel comparison (0 passed, 1 failed, 77 no GPU; 0 without that
 # phase); 2 when a build fails.
-#   OUT=/tmp/out scripts/device_check.sh [kernels] [dama] [paper]   (default: all three)
+#   OUT=/tmp/out scripts/device_check.sh [kernels] [dama] [paper] [smoke]   (default: all four)
 set -uo pipefail
 cd "$(dirname "$0")/.." || exit 2
 out="${OUT:-device_check_out}"
@@ -38,13 +43,13 @@ say "device_check: $(date -u +%FT%TZ) on $(hostname)"
 nvidia-smi --query-gpu=name,driver_version,memory.total --format=csv,noheader 2>&1 | tee -a "$log"
 nvcc --version 2>&1 | tail -1 | tee -a "$log"
 
-if [ $# -eq 0 ]; then phases=(kernels dama paper); else phases=("$@"); fi
+if [ $# -eq 0 ]; then phases=(kernels dama paper smoke); else phases=("$@"); fi
 # The figures so far into device_check.json (after every phase: a run cut short keeps them).
 write_figures() {
-  printf '{"kernels": %s, "bench": %s, "kernels_exit_status": %s, "dama": %s, "paper": %s}\n' \
+  printf '{"kernels": %s, "bench": %s, "kernels_exit_status": %s, "dama": %s, "paper": %s, "smoke": %s}\n' \
     "$(cat "$out/kernels.json" 2> /dev/null || echo null)" \
     "$(cat "$out/bench.json" 2> /dev/null || echo null)" "$kernels_status" "$dama_status" \
-    "$paper_status" > "$out/device_check.json"
+    "$paper_status" "$smoke_status" > "$out/device_check.json"
 }
 has() { [[ " ${phases[*]} " == *" $1 "* ]]; }
 generator=()
@@ -53,6 +58,7 @@ exit_status=0
 kernels_status=null
 dama_status='"not run"'
 paper_status='"not run"'
+smoke_status='"not run"'
 
 if has kernels; then
   start=$(date +%s)
@@ -152,6 +158,42 @@ if has paper; then
       fi
     fi
     paper_status="{\"exit_status\": $rc, \"seconds\": $seconds, \"limit_seconds\": $limit, \"summary\": $summary, \"metrics\": $metrics}"
+  fi
+  write_figures
+fi
+if has smoke; then
+  left=$(seconds_left)
+  if [ ! -x "$dama" ]; then
+    smoke_status='"not run: dama is not built (phase dama)"'
+  elif [ "$left" -lt 60 ]; then
+    smoke_status="\"not run: $left s of the budget left\""
+  else
+    smoke="${DAMA_DEVICE_WORK:-build-device-work}/smoke"
+    rm -rf "$smoke"
+    mkdir -p "$smoke"
+    echo '{"stage3": {"joint_body": true}}' > "$smoke/joint_body.json"
+    # Each step: its name, then the arguments of dama; all run, in order, whatever one exits with.
+    steps=(
+      "synth|synth --subject 0 --res 96 --out $smoke/data"
+      "reconstruct_joint_body|reconstruct --data $smoke/data --out $smoke/avatar --preset test --config $smoke/joint_body.json --device cuda"
+      "resume|reconstruct --data $smoke/data --out $smoke/avatar --preset test --config $smoke/joint_body.json --device cuda --resume"
+      "eval|eval --avatar $smoke/avatar --data $smoke/data --device cuda"
+      "animate|animate --avatar $smoke/avatar --motion $smoke/data/body.npz --out $smoke/animation --res 128 --no-video --device cuda"
+      "baseline_2dgs|reconstruct --data $smoke/data --out $smoke/avatar_2dgs --preset test --method 2dgs --device cuda"
+    )
+    results=""
+    for step in "${steps[@]}"; do
+      name="${step%%|*}"
+      start=$(date +%s)
+      # shellcheck disable=SC2086  # the command line is split into words on purpose
+      with_deps timeout "$(($(seconds_left) > 10 ? $(seconds_left) : 10))" "$dama" --quiet ${step#*|} \
+        >> "$log" 2>&1
+      rc=$?
+      seconds=$(($(date +%s) - start))
+      say "device_check: smoke $name, exit $rc after $seconds s"
+      results="${results:+$results, }\"$name\": {\"exit_status\": $rc, \"seconds\": $seconds}"
+    done
+    smoke_status="{$results}"
   fi
   write_figures
 fi
