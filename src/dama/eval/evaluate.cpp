@@ -28,7 +28,8 @@ class Lpips {
  public:
   explicit Lpips(const std::string& path) {
     try {
-      module_ = torch::jit::load(path);
+      // On the CPU, where its inputs are, whatever device it was saved from.
+      module_ = torch::jit::load(path, at::kCPU);
     } catch (const c10::Error& e) {
       throw Error(path, "cannot load the LPIPS TorchScript module: " +
                             std::string(e.what_without_backtrace()));

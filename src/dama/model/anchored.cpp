@@ -257,7 +257,8 @@ void set_offsets(AnchoredGaussians& g, const AnchorSurface& s, const at::Tensor&
       return;
     case MeanParam::kFree: {
       const auto lift = (h - offsets(g, s)).unsqueeze(1);
-      g.local_xyz = g.local_xyz + lift * at::tensor({0.f, 0.f, 1.f}).view({1, 3});
+      const auto up = at::tensor({0.f, 0.f, 1.f}, g.local_xyz.options()).view({1, 3});
+      g.local_xyz = g.local_xyz + lift * up;
       return;
     }
   }
