@@ -1,6 +1,8 @@
 // Stage 1: lifting 2D label masks onto one anchored Gaussian per anchor face.
 #include <ATen/ATen.h>
 
+#include <algorithm>
+
 #include "dama/core/labels.h"
 #include "dama/core/log.h"
 #include "dama/core/progress.h"
@@ -14,10 +16,13 @@ namespace {
 
 constexpr int kClasses = kNumLabels - 1;  // labels 1..6; background is "no Gaussian"
 
-// k nearest anchor-face centres of each face (itself excluded): (F,k) int64.
+// k nearest anchor-face centres of each face (itself excluded): (F,min(k, F−1)) int64. Never
+// the index's −1 for "fewer points than asked": on a CUDA device an index_select of it is a
+// device-side assert, which leaves the process's CUDA context unusable.
 at::Tensor face_neighbours(const at::Tensor& centres, int k) {
   const geometry::PointIndex index(centres);
-  return index.knn(centres, k + 1).first.slice(1, 1).contiguous();
+  const int64_t count = std::min<int64_t>(k, centres.size(0) - 1) + 1;
+  return index.knn(centres, count).first.slice(1, 1).contiguous();
 }
 
 }  // namespace
