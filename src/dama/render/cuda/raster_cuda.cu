@@ -37,25 +37,35 @@ cudaStream_t as_stream(void* s) {
   return static_cast<cudaStream_t>(s);
 }
 
-// Device buffer from the stream-ordered pool (cheap after the first frames), freed with its owner.
+// Device buffer from the stream-ordered pool (cheap after the first frames), freed with its owner,
+// on the device it came from: a forward state freed with its autograd graph may be freed while
+// another device is the current one (cuda:N).
 template <typename T>
 struct Buffer {
   T* ptr = nullptr;
   cudaStream_t stream = nullptr;
+  int device = 0;
   Buffer() = default;
   Buffer(size_t n, cudaStream_t s) : stream(s) {
+    DAMA_CUDA_CHECK(cudaGetDevice(&device));
     if (n > 0) DAMA_CUDA_CHECK(cudaMallocAsync(reinterpret_cast<void**>(&ptr), n * sizeof(T), s));
   }
   Buffer(const Buffer&) = delete;
   Buffer& operator=(const Buffer&) = delete;
-  Buffer(Buffer&& o) noexcept : ptr(o.ptr), stream(o.stream) { o.ptr = nullptr; }
+  Buffer(Buffer&& o) noexcept : ptr(o.ptr), stream(o.stream), device(o.device) { o.ptr = nullptr; }
   Buffer& operator=(Buffer&& o) noexcept {
     std::swap(ptr, o.ptr);
     std::swap(stream, o.stream);
+    std::swap(device, o.device);
     return *this;
   }
   ~Buffer() {
-    if (ptr) cudaFreeAsync(ptr, stream);
+    if (!ptr) return;
+    int current = device;
+    cudaGetDevice(&current);
+    if (current != device) cudaSetDevice(device);
+    cudaFreeAsync(ptr, stream);
+    if (current != device) cudaSetDevice(current);
   }
 };
 
