@@ -133,7 +133,11 @@ if(CMAKE_SYSTEM_PROCESSOR MATCHES "x86_64|AMD64" AND NOT DAMA_FUZZ)
   target_compile_options(test_cuda_kernels_emulated PRIVATE -ffp-contract=off -Wno-unknown-pragmas
                                                             -Wno-subobject-linkage)
   add_test(NAME cuda.kernels_emulated COMMAND test_cuda_kernels_emulated)
-  set_tests_properties(cuda.kernels_emulated PROPERTIES COST 100)  # ~35 s: started early
+  # Fibers in ascending and in descending thread order: a missing barrier shows in one of them.
+  add_test(NAME cuda.kernels_emulated_descending COMMAND test_cuda_kernels_emulated)
+  set_tests_properties(cuda.kernels_emulated PROPERTIES COST 100)  # ~35 s each: started early
+  set_tests_properties(cuda.kernels_emulated_descending PROPERTIES COST 100
+                       ENVIRONMENT "DAMA_CUDA_EMULATION_ORDER=descending")
   # The emulation itself against CUDA's specified behaviour.
   add_executable(test_cuda_emulation cuda/emulation/test_cuda_emulation.cpp
                  cuda/emulation/emulation.cpp cuda/emulation/raster_cuda_emulated.cpp)

@@ -5,8 +5,9 @@
 // This header stands in for <cuda_runtime.h> (its folder comes first on the include path).
 //
 // Each block runs to completion before the next; each of its threads is a fiber of its own
-// (emulation.cpp), switched only at a barrier or a warp collective, in thread order. So the
-// kernels run with CUDA's semantics for what they use:
+// (emulation.cpp), switched only at a barrier or a warp collective, in thread order: ascending,
+// or descending with DAMA_CUDA_EMULATION_ORDER=descending (each order exposes the reads that lack
+// a barrier in one direction). So the kernels run with CUDA's semantics for what they use:
 // - __syncthreads, __syncthreads_count: every live thread of the block arrives first;
 // - __any_sync, __shfl_down_sync (full-warp masks only): every lane of the warp arrives first;
 // - a barrier some threads cannot reach (a divergent barrier) is reported as a launch error, as

@@ -195,6 +195,17 @@ bool release_block(Fiber* fibers, int n) {
   return first != nullptr;
 }
 
+// Whether fibers run in descending thread order (DAMA_CUDA_EMULATION_ORDER=descending): a
+// thread that reads what a lower thread writes without a barrier between reads it too early in
+// ascending order only, one that reads a higher thread's in descending order only.
+bool descending_order() {
+  static const bool descending = [] {
+    const char* order = std::getenv("DAMA_CUDA_EMULATION_ORDER");
+    return order != nullptr && std::string(order) == "descending";
+  }();
+  return descending;
+}
+
 // Runs every fiber until it waits or ends, releases what can be released, and again, until all
 // have ended.
 void run_block(Launch& l, dim3 grid, dim3 block, uint3 block_index) {
@@ -208,10 +219,12 @@ void run_block(Launch& l, dim3 grid, dim3 block, uint3 block_index) {
   }
   for (;;) {
     bool live = false;
-    for (int t = 0; t < n; ++t) {
-      if (fibers[t].state != State::kReady) continue;
-      l.current = &fibers[t];
-      dama_emulation_switch(&l.scheduler_sp, fibers[t].sp);
+    const bool descending = descending_order();
+    for (int k = 0; k < n; ++k) {
+      Fiber& f = fibers[descending ? n - 1 - k : k];
+      if (f.state != State::kReady) continue;
+      l.current = &f;
+      dama_emulation_switch(&l.scheduler_sp, f.sp);
     }
     l.current = nullptr;
     for (int t = 0; t < n; ++t) live = live || fibers[t].state != State::kDone;
