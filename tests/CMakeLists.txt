@@ -121,32 +121,31 @@ endif()
 # CUDA runtime (tests/cuda/emulation/): their logic checked on every machine, GPU or not.
 # In the sanitizer build too: AddressSanitizer then catches a kernel reading past a buffer.
 if(CMAKE_SYSTEM_PROCESSOR MATCHES "x86_64|AMD64" AND NOT DAMA_FUZZ)
-  add_executable(test_cuda_kernels_emulated
-                 cuda/test_cuda_kernels.cpp cuda/emulation/emulation.cpp
-                 cuda/emulation/raster_cuda_emulated.cpp cuda/emulation/anchor_cuda_emulated.cpp)
+  add_library(dama_cuda_emulation STATIC cuda/emulation/emulation.cpp
+              cuda/emulation/raster_cuda_emulated.cpp cuda/emulation/anchor_cuda_emulated.cpp)
   # Its cuda_runtime.h and cub/cub.cuh before any CUDA toolkit's.
-  target_include_directories(test_cuda_kernels_emulated BEFORE PRIVATE
-                             ${CMAKE_CURRENT_SOURCE_DIR}/cuda/emulation ${CMAKE_CURRENT_SOURCE_DIR})
-  target_link_libraries(test_cuda_kernels_emulated PRIVATE dama_raster_cpu_standalone)
+  target_include_directories(dama_cuda_emulation BEFORE PUBLIC ${CMAKE_CURRENT_SOURCE_DIR}/cuda/emulation
+                                                               ${PROJECT_SOURCE_DIR}/src)
   # As nvcc --fmad=false. CUDA's #pragma unroll means nothing to the host compiler, and the .cu
   # files, included, read as headers whose types use their own anonymous namespaces.
-  target_compile_options(test_cuda_kernels_emulated PRIVATE -ffp-contract=off -Wno-unknown-pragmas
-                                                            -Wno-subobject-linkage)
+  target_compile_options(dama_cuda_emulation PUBLIC -ffp-contract=off -Wno-unknown-pragmas
+                                                    -Wno-subobject-linkage)
+
+  add_executable(test_cuda_kernels_emulated cuda/test_cuda_kernels.cpp)
+  target_include_directories(test_cuda_kernels_emulated PRIVATE ${CMAKE_CURRENT_SOURCE_DIR})
+  target_link_libraries(test_cuda_kernels_emulated PRIVATE dama_cuda_emulation
+                                                           dama_raster_cpu_standalone)
   add_test(NAME cuda.kernels_emulated COMMAND test_cuda_kernels_emulated)
   # Fibers in ascending and in descending thread order: a missing barrier shows in one of them.
   add_test(NAME cuda.kernels_emulated_descending COMMAND test_cuda_kernels_emulated)
   set_tests_properties(cuda.kernels_emulated PROPERTIES COST 100)  # ~35 s each: started early
   set_tests_properties(cuda.kernels_emulated_descending PROPERTIES COST 100
                        ENVIRONMENT "DAMA_CUDA_EMULATION_ORDER=descending")
+
   # The emulation itself against CUDA's specified behaviour.
-  add_executable(test_cuda_emulation cuda/emulation/test_cuda_emulation.cpp
-                 cuda/emulation/emulation.cpp cuda/emulation/raster_cuda_emulated.cpp)
-  target_include_directories(test_cuda_emulation BEFORE PRIVATE ${CMAKE_CURRENT_SOURCE_DIR}/cuda/emulation
-                                                                ${PROJECT_SOURCE_DIR}/src)
-  target_link_libraries(test_cuda_emulation PRIVATE GTest::gtest_main)
-  target_compile_options(test_cuda_emulation PRIVATE -ffp-contract=off -Wno-unknown-pragmas
-                                                     -Wno-subobject-linkage)
+  add_executable(test_cuda_emulation cuda/emulation/test_cuda_emulation.cpp)
+  target_link_libraries(test_cuda_emulation PRIVATE dama_cuda_emulation GTest::gtest_main)
   gtest_discover_tests(test_cuda_emulation DISCOVERY_MODE PRE_TEST DISCOVERY_TIMEOUT 60)
 else()
-  message(STATUS "dama: the CUDA kernels' host emulation needs x86-64; cuda.kernels_emulated is not built")
+  message(STATUS "dama: the CUDA kernels' host emulation (x86-64, not in the fuzzing build) is not built")
 endif()
